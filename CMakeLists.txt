@@ -1,0 +1,29 @@
+cmake_minimum_required(VERSION 3.20)
+project(gard C)
+
+# Host builds run the C tests under ctest; cross builds (cmake/arm-none-eabi.cmake)
+# build the libraries and firmware only.
+option(GARD_BUILD_TESTS "Build the C unit tests" ON)
+
+set(CMAKE_C_STANDARD 99)
+set(CMAKE_C_STANDARD_REQUIRED ON)
+set(CMAKE_C_EXTENSIONS OFF)
+
+# One warning set for every C target of the project (DESIGN.md §4).
+# -ffp-contract=off: no fused multiply-add, so the host and the Cortex-M4F
+# round identically (golden vectors must match bit for bit).
+set(GARD_WARNINGS -Wall -Wextra -Wconversion -Wdouble-promotion -Wshadow
+    -Wstrict-prototypes -Wmissing-prototypes -pedantic -Werror)
+set(GARD_FP_FLAGS -ffp-contract=off -fno-math-errno)
+
+if(CMAKE_CROSSCOMPILING)
+  set(GARD_BUILD_TESTS OFF)
+endif()
+if(GARD_BUILD_TESTS)
+  enable_testing()
+endif()
+
+add_subdirectory(c_core)
+if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/firmware/CMakeLists.txt)
+  add_subdirectory(firmware)
+endif()
