@@ -1,0 +1,19 @@
+/*
+ * gard_config.h — compile-time knobs of c_core. Override with -D on the
+ * compiler command line; every default is chosen for a Cortex-M4F.
+ */
+#ifndef GARD_CONFIG_H
+#define GARD_CONFIG_H
+
+/* Internal consistency checks (never argument validation, which is always on).
+ * Define GARD_ASSERT(x) to your platform's assert to enable them. */
+#ifndef GARD_ASSERT
+#define GARD_ASSERT(x) ((void)0)
+#endif
+
+/* Largest IEVC look-ahead circle radius, in map cells (limits the ring cache). */
+#ifndef GARD_RING_MAX_RADIUS
+#define GARD_RING_MAX_RADIUS 255
+#endif
+
+#endif /* GARD_CONFIG_H */

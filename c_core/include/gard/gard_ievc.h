@@ -1,0 +1,133 @@
+/*
+ * gard_ievc.h — Implicit Euler Velocity Control (paper §5.1.2, Algorithms 1
+ * and 4): the Motion Restriction Controller used by every mode.
+ *
+ * Given position P and desired velocity V, draw a circle of radius
+ * r = |V| * lookahead around P, take the permitted cells on it as candidate
+ * next positions, pick the one whose direction D is best aligned with V and
+ * output max(V.D, 0) * D.
+ *
+ * Decisions where the paper is silent (docs/algorithms.md has the why):
+ *  - Radius: r = round(|V| * lookahead_s / res) clamped to the ring cache's
+ *    [r_min, r_max] (r_min >= 1, default 2), so a slow but moving end-effector
+ *    still has a circle and nothing divides by zero. |V| below
+ *    GARD_IEVC_SPEED_EPS_MM_S means "no motion requested": output 0.
+ *  - Look-ahead: the paper's G_v is lookahead_s here (seconds); it must be
+ *    several control periods (default 20 ms at 1 kHz) and sets the time
+ *    constant with which an off-path error decays.
+ *  - Search: candidates are visited in order of decreasing alignment, from
+ *    V's direction outward, and the first permitted one is the paper's
+ *    argmax (D is normalised, so V.D = |V| cos(angle)). Cost is the angular
+ *    distance to the best candidate, not the ring size.
+ *  - Candidates exist but none ahead (a wall head-on): output 0, BLOCKED,
+ *    exactly the paper's max(maxProj, 0).
+ *  - No candidate at all (far outside the permitted area, e.g. after an
+ *    edit): if the current cell is permitted, output 0 (BLOCKED); otherwise
+ *    search the cached rings from the smallest up for the nearest permitted
+ *    cell and move toward it at min(|V|, recovery_speed) (RECOVERING); if
+ *    nothing is permitted within r_max, output 0 (LOST). Bounded cost:
+ *    at most every cached ring point once.
+ *  - Variant GARD_IEVC_PAPER aims at the integer candidate offset from the
+ *    current cell, as Algorithm 1; GARD_IEVC_SUBCELL (default) aims from
+ *    the exact position at the candidate cell's centre.
+ *
+ * Memory: the ring cache (circleMap of Algorithm 4 for every radius) lives
+ * in caller memory, gard_ring_cache_points() entries. No allocation.
+ */
+#ifndef GARD_IEVC_H
+#define GARD_IEVC_H
+
+#include <stddef.h>
+#include <stdint.h>
+
+#include "gard_grid.h"
+#include "gard_map.h"
+
+#define GARD_IEVC_SPEED_EPS_MM_S 1.0e-3f
+
+/* Status flags reported by IEVC and the mode step (bit mask). */
+enum {
+    GARD_FLAG_OUTSIDE = 1u << 0,      /* current cell is not permitted */
+    GARD_FLAG_BLOCKED = 1u << 1,      /* no permitted candidate ahead */
+    GARD_FLAG_RECOVERING = 1u << 2,   /* moving back toward the permitted area */
+    GARD_FLAG_LOST = 1u << 3,         /* nothing permitted within reach */
+    GARD_FLAG_SPEED_LIMIT = 1u << 4,  /* output scaled to the speed limit */
+    GARD_FLAG_ACCEL_LIMIT = 1u << 5,  /* output change limited by acceleration */
+    GARD_FLAG_WORKSPACE = 1u << 6,    /* a workspace limit cut the output */
+    GARD_FLAG_IN_ZONE = 1u << 7,      /* inside the spring (impedance) zone */
+    GARD_FLAG_BAD_INPUT = 1u << 8,    /* inputs rejected, safe output given */
+    GARD_FLAG_REVERSED = 1u << 9,     /* powered/guided path reversed at an end */
+    GARD_FLAG_VLP_WAITING = 1u << 10  /* virtual leading point waits for the user */
+};
+
+typedef enum { GARD_IEVC_SUBCELL = 0, GARD_IEVC_PAPER = 1 } gard_ievc_variant_t;
+
+typedef struct {
+    int16_t dx, dy;  /* candidate offset, cells */
+    float ux, uy;    /* unit direction of the offset */
+    float pa;        /* pseudo-angle of the offset in [0, 4), sort key */
+} gard_ring_point_t;
+
+typedef struct {
+    gard_ring_point_t *points; /* caller memory, sorted by pa within a ring */
+    uint32_t *start;           /* ring r spans points[start[r-r_min] .. start[r-r_min+1]) */
+    uint16_t r_min, r_max;
+} gard_ring_cache_t;
+
+/* Points needed for radii r_min..r_max (0 if out of range). O(r_max^2). */
+size_t gard_ring_cache_points(uint32_t r_min, uint32_t r_max);
+
+/*
+ * Fill the ring cache. 1 <= r_min <= r_max <= GARD_RING_MAX_RADIUS;
+ * capacity >= gard_ring_cache_points(); start_len >= r_max - r_min + 2.
+ * O(r_max^2 log r_max), meant for start-up.
+ */
+gard_status_t gard_ring_cache_init(gard_ring_cache_t *c, uint32_t r_min, uint32_t r_max,
+                                   gard_ring_point_t *points, size_t capacity,
+                                   uint32_t *start, size_t start_len);
+
+/*
+ * What the IEVC treats as permitted: cell value v of `grid` at map cell
+ * (x >> shift, y >> shift) is permitted when (uint8_t)(v - lo) < span.
+ * The Motion Restriction Map itself is {grid, 0, lo 1, span 1}; the Spring
+ * Force Map seen as a hard outer wall is {field, shift, 0, 255}.
+ */
+typedef struct {
+    const gard_grid_t *grid;
+    uint8_t shift, lo, span, outside;
+} gard_view_t;
+
+/* The view of a map: its permitted cells. */
+gard_view_t gard_view_of_map(const gard_map_t *m);
+
+static inline int gard_view_permitted(const gard_view_t *v, int32_t x, int32_t y)
+{
+    if (x < 0 || y < 0) {
+        return (uint8_t)(v->outside - v->lo) < v->span;
+    }
+    const uint8_t c = gard_grid_get(v->grid, x >> v->shift, y >> v->shift, v->outside);
+    return (uint8_t)(c - v->lo) < v->span;
+}
+
+typedef struct {
+    float lookahead_s;          /* (0, 1]; circle radius = |V| * lookahead */
+    float recovery_speed_mm_s;  /* [0, 1000]; speed cap while RECOVERING */
+    uint32_t variant;           /* gard_ievc_variant_t */
+} gard_ievc_params_t;
+
+/* Checks a parameter set: GARD_OK, EINVAL (NaN/NULL) or ERANGE. */
+gard_status_t gard_ievc_params_check(const gard_ievc_params_t *p);
+
+/*
+ * One IEVC evaluation: p_mm position, v_mm_s desired velocity, geometry from
+ * `map` (resolution, origin), permitted cells from `view`. Writes v_out_mm_s
+ * and ORs GARD_FLAG_* into *flags. Pure: no state. Finite inputs required
+ * (EINVAL otherwise, outputs untouched). Time: O(angle to the best
+ * candidate) typical, O(ring) when blocked, O(all rings) when recovering.
+ */
+gard_status_t gard_ievc_step(const gard_ievc_params_t *params, const gard_ring_cache_t *rings,
+                             const gard_map_t *map, const gard_view_t *view,
+                             const float p_mm[2], const float v_mm_s[2], float v_out_mm_s[2],
+                             uint32_t *flags);
+
+#endif /* GARD_IEVC_H */

@@ -1,0 +1,380 @@
+/* gard_ctrl.c — operation modes and output limits; see gard_ctrl.h. */
+#include "gard/gard_ctrl.h"
+
+#include <stddef.h>
+
+#include "gard_util.h"
+
+/* dt used to shape the safe output when the given dt itself is invalid. */
+#define SAFE_DT_S 1.0e-3f
+
+void gard_ctrl_default_params(gard_ctrl_params_t *p)
+{
+    if (p == NULL) {
+        return;
+    }
+    p->v_max_mm_s = 160.0f;
+    p->a_max_mm_s2 = 1600.0f;
+    p->workspace_min_mm[0] = 0.0f;
+    p->workspace_min_mm[1] = 0.0f;
+    p->workspace_max_mm[0] = 650.0f;
+    p->workspace_max_mm[1] = 550.0f;
+    p->ievc.lookahead_s = 0.02f;
+    p->ievc.recovery_speed_mm_s = 10.0f;
+    p->ievc.variant = GARD_IEVC_SUBCELL;
+    p->path_speed_mm_s = 20.0f;
+    p->path_dir[0] = 1.0f;
+    p->path_dir[1] = 0.0f;
+    p->admittance.mass_kg = 10.0f;
+    p->admittance.damping_n_s_per_m = 0.0f;
+    p->admittance.friction_mu = 0.02f;
+    p->impedance.k_n_per_mm = 1.0f;
+    p->impedance.c_n_s_per_mm = 0.0f;
+    p->guide_k_n_per_mm = 0.5f;
+    p->guide_c_n_s_per_mm = 0.05f;
+    p->guide_lead_mm = 20.0f;
+}
+
+static int in_range(float v, float lo, float hi)
+{
+    return v >= lo && v <= hi;
+}
+
+gard_status_t gard_ctrl_params_check(const gard_ctrl_params_t *p)
+{
+    if (p == NULL) {
+        return GARD_EINVAL;
+    }
+    const float vals[] = {p->v_max_mm_s,         p->a_max_mm_s2,        p->workspace_min_mm[0],
+                          p->workspace_min_mm[1], p->workspace_max_mm[0], p->workspace_max_mm[1],
+                          p->path_speed_mm_s,     p->path_dir[0],        p->path_dir[1],
+                          p->guide_k_n_per_mm,    p->guide_c_n_s_per_mm, p->guide_lead_mm};
+    for (size_t i = 0; i < sizeof vals / sizeof vals[0]; i++) {
+        if (!gard_finite(vals[i])) {
+            return GARD_EINVAL;
+        }
+    }
+    gard_status_t st = gard_ievc_params_check(&p->ievc);
+    if (st == GARD_OK) {
+        st = gard_admittance_params_check(&p->admittance);
+    }
+    if (st == GARD_OK) {
+        st = gard_impedance_params_check(&p->impedance);
+    }
+    if (st != GARD_OK) {
+        return st;
+    }
+    if (!(p->v_max_mm_s > 0.0f && p->v_max_mm_s <= 1000.0f) ||
+        !(p->a_max_mm_s2 > 0.0f && p->a_max_mm_s2 <= 1.0e5f) ||
+        !(p->workspace_max_mm[0] > p->workspace_min_mm[0]) ||
+        !(p->workspace_max_mm[1] > p->workspace_min_mm[1]) ||
+        !in_range(p->workspace_min_mm[0], -1.0e5f, 1.0e5f) ||
+        !in_range(p->workspace_min_mm[1], -1.0e5f, 1.0e5f) ||
+        !in_range(p->workspace_max_mm[0], -1.0e5f, 1.0e5f) ||
+        !in_range(p->workspace_max_mm[1], -1.0e5f, 1.0e5f) ||
+        !in_range(p->path_speed_mm_s, 0.0f, p->v_max_mm_s) ||
+        !(gard_norm2(p->path_dir[0], p->path_dir[1]) > 1.0e-6f) ||
+        !in_range(p->guide_k_n_per_mm, 0.0f, 100.0f) ||
+        !in_range(p->guide_c_n_s_per_mm, 0.0f, 10.0f) ||
+        !(p->guide_lead_mm > 0.0f && p->guide_lead_mm <= 1000.0f)) {
+        return GARD_ERANGE;
+    }
+    return GARD_OK;
+}
+
+static void unit(const float v[2], float out[2])
+{
+    const float n = gard_norm2(v[0], v[1]);
+    out[0] = v[0] / n;
+    out[1] = v[1] / n;
+}
+
+gard_status_t gard_ctrl_init(gard_ctrl_t *c, const gard_ctrl_params_t *p, const gard_map_t *map,
+                             const gard_spring_field_t *field, const gard_ring_cache_t *rings)
+{
+    if (c == NULL || map == NULL || rings == NULL || rings->points == NULL) {
+        return GARD_EINVAL;
+    }
+    const gard_status_t st = gard_ctrl_params_check(p);
+    if (st != GARD_OK) {
+        return st;
+    }
+    c->params = *p;
+    c->map = map;
+    c->field = field;
+    c->rings = rings;
+    gard_ctrl_reset(c);
+    return GARD_OK;
+}
+
+gard_status_t gard_ctrl_set_params(gard_ctrl_t *c, const gard_ctrl_params_t *p)
+{
+    if (c == NULL) {
+        return GARD_EINVAL;
+    }
+    const gard_status_t st = gard_ctrl_params_check(p);
+    if (st != GARD_OK) {
+        return st;
+    }
+    c->params = *p;
+    return GARD_OK;
+}
+
+gard_status_t gard_ctrl_set_field(gard_ctrl_t *c, const gard_spring_field_t *field)
+{
+    if (c == NULL) {
+        return GARD_EINVAL;
+    }
+    if (field != NULL &&
+        (field->grid.width != gard_spring_field_side(c->map->grid.width, field->shift) ||
+         field->grid.height != gard_spring_field_side(c->map->grid.height, field->shift))) {
+        return GARD_EINVAL;
+    }
+    if (field == NULL && c->mode == (uint32_t)GARD_MODE_AAN_SOFT) {
+        return GARD_ESTATE;
+    }
+    c->field = field;
+    return GARD_OK;
+}
+
+void gard_ctrl_reset(gard_ctrl_t *c)
+{
+    if (c == NULL) {
+        return;
+    }
+    c->mode = GARD_MODE_IDLE;
+    gard_admittance_reset(&c->adm);
+    c->v_cmd_mm_s[0] = c->v_cmd_mm_s[1] = 0.0f;
+    unit(c->params.path_dir, c->dir);
+    c->vlp_dir[0] = c->dir[0];
+    c->vlp_dir[1] = c->dir[1];
+    c->vlp_mm[0] = c->vlp_mm[1] = 0.0f;
+}
+
+gard_status_t gard_ctrl_set_mode(gard_ctrl_t *c, uint32_t mode, const float pos_mm[2])
+{
+    if (c == NULL || pos_mm == NULL || !gard_finite(pos_mm[0]) || !gard_finite(pos_mm[1])) {
+        return GARD_EINVAL;
+    }
+    if (mode >= GARD_MODE_COUNT) {
+        return GARD_ERANGE;
+    }
+    if (mode == (uint32_t)GARD_MODE_AAN_SOFT && (c->field == NULL || !c->field->valid)) {
+        return GARD_ESTATE;
+    }
+    c->mode = mode;
+    c->adm.v_mm_s[0] = c->v_cmd_mm_s[0];
+    c->adm.v_mm_s[1] = c->v_cmd_mm_s[1];
+    c->adm.f_last_n[0] = c->adm.f_last_n[1] = 0.0f;
+    unit(c->params.path_dir, c->dir);
+    c->vlp_dir[0] = c->dir[0];
+    c->vlp_dir[1] = c->dir[1];
+    c->vlp_mm[0] = pos_mm[0];
+    c->vlp_mm[1] = pos_mm[1];
+    return GARD_OK;
+}
+
+static int input_ok(const gard_ctrl_input_t *in)
+{
+    for (int i = 0; i < 2; i++) {
+        if (!gard_finite(in->pos_mm[i]) || !gard_finite(in->vel_mm_s[i]) ||
+            !gard_finite(in->force_n[i])) {
+            return 0;
+        }
+    }
+    return gard_finite(in->dt_s) && in->dt_s > 0.0f && in->dt_s <= 0.1f;
+}
+
+/* Decelerate v toward zero by at most a*dt per axis, keeping direction. */
+static void decelerate(const float v[2], float a_dt, float out[2])
+{
+    const float m = fabsf(v[0]) > fabsf(v[1]) ? fabsf(v[0]) : fabsf(v[1]);
+    const float k = m > a_dt ? (m - a_dt) / m : 0.0f;
+    out[0] = v[0] * k;
+    out[1] = v[1] * k;
+}
+
+/* Speed limit, workspace braking, acceleration limit, in that order. */
+static void limit_output(const gard_ctrl_params_t *p, const float v_prev[2], const float pos[2],
+                         float dt, float v[2], uint32_t *flags)
+{
+    const float s = gard_norm2(v[0], v[1]);
+    if (s > p->v_max_mm_s) {
+        v[0] *= p->v_max_mm_s / s;
+        v[1] *= p->v_max_mm_s / s;
+        *flags |= GARD_FLAG_SPEED_LIMIT;
+    }
+    for (int i = 0; i < 2; i++) {
+        const float room_hi = p->workspace_max_mm[i] - pos[i];
+        const float room_lo = pos[i] - p->workspace_min_mm[i];
+        const float up = room_hi > 0.0f ? sqrtf(2.0f * p->a_max_mm_s2 * room_hi) : 0.0f;
+        const float down = room_lo > 0.0f ? sqrtf(2.0f * p->a_max_mm_s2 * room_lo) : 0.0f;
+        if (v[i] > up) {
+            v[i] = up;
+            *flags |= GARD_FLAG_WORKSPACE;
+        } else if (v[i] < -down) {
+            v[i] = -down;
+            *flags |= GARD_FLAG_WORKSPACE;
+        }
+    }
+    const float dvx = v[0] - v_prev[0];
+    const float dvy = v[1] - v_prev[1];
+    const float m = fabsf(dvx) > fabsf(dvy) ? fabsf(dvx) : fabsf(dvy);
+    const float a_dt = p->a_max_mm_s2 * dt;
+    if (m > a_dt) {
+        v[0] = v_prev[0] + dvx * (a_dt / m);
+        v[1] = v_prev[1] + dvy * (a_dt / m);
+        *flags |= GARD_FLAG_ACCEL_LIMIT;
+    }
+}
+
+/* Follow the map at path speed from q along dir; reverses at dead ends.
+ * Updates dir; returns the velocity. */
+static void march(const gard_ctrl_t *c, const float q[2], float dir[2], float v[2],
+                  uint32_t *flags)
+{
+    const gard_view_t view = gard_view_of_map(c->map);
+    const float speed = c->params.path_speed_mm_s;
+    float want[2] = {speed * dir[0], speed * dir[1]};
+    uint32_t f = 0;
+    (void)gard_ievc_step(&c->params.ievc, c->rings, c->map, &view, q, want, v, &f);
+    if (speed > 0.0f && (f & (GARD_FLAG_BLOCKED | GARD_FLAG_LOST)) != 0u) {
+        dir[0] = -dir[0];
+        dir[1] = -dir[1];
+        want[0] = -want[0];
+        want[1] = -want[1];
+        f = GARD_FLAG_REVERSED;
+        (void)gard_ievc_step(&c->params.ievc, c->rings, c->map, &view, q, want, v, &f);
+    }
+    const float n = gard_norm2(v[0], v[1]);
+    if (n > GARD_IEVC_SPEED_EPS_MM_S) {
+        dir[0] = v[0] / n;
+        dir[1] = v[1] / n;
+    }
+    *flags |= f;
+}
+
+static gard_view_t outer_view(const gard_ctrl_t *c)
+{
+    if (c->field != NULL && c->field->valid) {
+        return gard_view_of_spring(c->field);
+    }
+    return gard_view_of_map(c->map);
+}
+
+gard_status_t gard_ctrl_step(gard_ctrl_t *c, const gard_ctrl_input_t *in,
+                             gard_ctrl_output_t *out)
+{
+    if (c == NULL || out == NULL) {
+        return GARD_EINVAL;
+    }
+    const gard_ctrl_params_t *p = &c->params;
+    if (in == NULL || !input_ok(in)) {
+        const float dt = (in != NULL && gard_finite(in->dt_s) && in->dt_s > 0.0f &&
+                          in->dt_s <= 0.1f) ? in->dt_s : SAFE_DT_S;
+        decelerate(c->v_cmd_mm_s, p->a_max_mm_s2 * dt, out->v_mm_s);
+        out->force_total_n[0] = out->force_total_n[1] = 0.0f;
+        out->spring_n[0] = out->spring_n[1] = 0.0f;
+        out->vlp_mm[0] = c->vlp_mm[0];
+        out->vlp_mm[1] = c->vlp_mm[1];
+        out->flags = GARD_FLAG_BAD_INPUT;
+        return GARD_EINVAL;
+    }
+    const float dt = in->dt_s;
+    uint32_t flags = 0;
+    float v[2] = {0.0f, 0.0f};
+    float force[2] = {in->force_n[0], in->force_n[1]};
+    float spring[2] = {0.0f, 0.0f};
+    float dir[2] = {c->dir[0], c->dir[1]};
+    float vlp[2] = {c->vlp_mm[0], c->vlp_mm[1]};
+    float vlp_dir[2] = {c->vlp_dir[0], c->vlp_dir[1]};
+    gard_admittance_t adm = c->adm;
+    int uses_admittance = 0;
+
+    switch (c->mode) {
+    case GARD_MODE_POWERED:
+        march(c, in->pos_mm, dir, v, &flags);
+        break;
+    case GARD_MODE_TRANSPARENT:
+    case GARD_MODE_AAN_HARD: {
+        const gard_view_t view = gard_view_of_map(c->map);
+        float vd[2];
+        (void)gard_admittance_step(&adm, &p->admittance, force, dt, vd);
+        (void)gard_ievc_step(&p->ievc, c->rings, c->map, &view, in->pos_mm, vd, v, &flags);
+        uses_admittance = 1;
+        break;
+    }
+    case GARD_MODE_AAN_SOFT: {
+        if (c->field == NULL || !c->field->valid) {
+            /* The field went invalid (failed update): hold still. */
+            flags |= GARD_FLAG_BLOCKED;
+            break;
+        }
+        const gard_view_t view = gard_view_of_spring(c->field);
+        float fo[2];
+        float vd[2];
+        (void)gard_impedance_step(&p->impedance, c->field, in->pos_mm, adm.v_mm_s, force, fo,
+                                  spring, &flags);
+        force[0] = fo[0];
+        force[1] = fo[1];
+        (void)gard_admittance_step(&adm, &p->admittance, force, dt, vd);
+        (void)gard_ievc_step(&p->ievc, c->rings, c->map, &view, in->pos_mm, vd, v, &flags);
+        uses_admittance = 1;
+        break;
+    }
+    case GARD_MODE_GUIDED: {
+        const float ex = vlp[0] - in->pos_mm[0];
+        const float ey = vlp[1] - in->pos_mm[1];
+        if (gard_norm2(ex, ey) > p->guide_lead_mm) {
+            flags |= GARD_FLAG_VLP_WAITING;
+        } else {
+            float vv[2];
+            march(c, vlp, vlp_dir, vv, &flags);
+            vlp[0] += vv[0] * dt;
+            vlp[1] += vv[1] * dt;
+        }
+        spring[0] = p->guide_k_n_per_mm * (vlp[0] - in->pos_mm[0]) -
+                    p->guide_c_n_s_per_mm * adm.v_mm_s[0];
+        spring[1] = p->guide_k_n_per_mm * (vlp[1] - in->pos_mm[1]) -
+                    p->guide_c_n_s_per_mm * adm.v_mm_s[1];
+        force[0] += spring[0];
+        force[1] += spring[1];
+        const gard_view_t view = outer_view(c);
+        float vd[2];
+        (void)gard_admittance_step(&adm, &p->admittance, force, dt, vd);
+        (void)gard_ievc_step(&p->ievc, c->rings, c->map, &view, in->pos_mm, vd, v, &flags);
+        uses_admittance = 1;
+        break;
+    }
+    default: /* IDLE: come to rest */
+        break;
+    }
+
+    limit_output(p, c->v_cmd_mm_s, in->pos_mm, dt, v, &flags);
+
+    /* Commit. The virtual mass moves as the drives are told to: a wall or a
+     * limit takes its momentum (the paper's projection). */
+    if (uses_admittance) {
+        adm.v_mm_s[0] = v[0];
+        adm.v_mm_s[1] = v[1];
+    }
+    c->adm = adm;
+    c->dir[0] = dir[0];
+    c->dir[1] = dir[1];
+    c->vlp_mm[0] = vlp[0];
+    c->vlp_mm[1] = vlp[1];
+    c->vlp_dir[0] = vlp_dir[0];
+    c->vlp_dir[1] = vlp_dir[1];
+    c->v_cmd_mm_s[0] = v[0];
+    c->v_cmd_mm_s[1] = v[1];
+    out->v_mm_s[0] = v[0];
+    out->v_mm_s[1] = v[1];
+    out->force_total_n[0] = force[0];
+    out->force_total_n[1] = force[1];
+    out->spring_n[0] = spring[0];
+    out->spring_n[1] = spring[1];
+    out->vlp_mm[0] = vlp[0];
+    out->vlp_mm[1] = vlp[1];
+    out->flags = flags;
+    return GARD_OK;
+}

@@ -1,0 +1,316 @@
+/* gard_ievc.c — Implicit Euler Velocity Control; see gard_ievc.h. */
+#include "gard/gard_ievc.h"
+
+#include <math.h>
+
+#include "gard_util.h"
+
+/* Monotone in the angle of (x, y), in [0, 4), without atan2: the "diamond
+ * angle". Exact ordering is all the search needs. */
+static float pseudo_angle(float x, float y)
+{
+    const float s = fabsf(x) + fabsf(y);
+    if (s == 0.0f) {
+        return 0.0f;
+    }
+    const float p = y / s; /* [-1, 1] */
+    if (x >= 0.0f) {
+        return p >= 0.0f ? p : 4.0f + p;
+    }
+    return 2.0f - p;
+}
+
+/* Algorithm 4's inCircle on integers: |dx^2 + dy^2 - R^2| < 2R. */
+static int on_ring(int32_t dx, int32_t dy, int32_t r)
+{
+    const int32_t d = dx * dx + dy * dy - r * r;
+    return (dx != 0 || dy != 0) && d < 2 * r && -d < 2 * r;
+}
+
+static uint32_t ring_count(int32_t r)
+{
+    uint32_t n = 0;
+    for (int32_t dy = -r - 1; dy <= r + 1; dy++) {
+        for (int32_t dx = -r - 1; dx <= r + 1; dx++) {
+            n += on_ring(dx, dy, r) ? 1u : 0u;
+        }
+    }
+    return n;
+}
+
+size_t gard_ring_cache_points(uint32_t r_min, uint32_t r_max)
+{
+    if (r_min < 1u || r_max < r_min || r_max > GARD_RING_MAX_RADIUS) {
+        return 0u;
+    }
+    size_t n = 0;
+    for (uint32_t r = r_min; r <= r_max; r++) {
+        n += ring_count((int32_t)r);
+    }
+    return n;
+}
+
+static int point_before(const gard_ring_point_t *a, const gard_ring_point_t *b)
+{
+    if (a->pa != b->pa) {
+        return a->pa < b->pa;
+    }
+    return a->dx != b->dx ? a->dx < b->dx : a->dy < b->dy;
+}
+
+/* Heap sort: in place, deterministic, no libc dependency. */
+static void sift_down(gard_ring_point_t *p, size_t start, size_t n)
+{
+    size_t root = start;
+    for (;;) {
+        size_t child = 2u * root + 1u;
+        if (child >= n) {
+            return;
+        }
+        if (child + 1u < n && point_before(&p[child], &p[child + 1u])) {
+            child++;
+        }
+        if (!point_before(&p[root], &p[child])) {
+            return;
+        }
+        const gard_ring_point_t t = p[root];
+        p[root] = p[child];
+        p[child] = t;
+        root = child;
+    }
+}
+
+static void sort_ring(gard_ring_point_t *p, size_t n)
+{
+    for (size_t i = n / 2u; i-- > 0u;) {
+        sift_down(p, i, n);
+    }
+    for (size_t end = n; end-- > 1u;) {
+        const gard_ring_point_t t = p[0];
+        p[0] = p[end];
+        p[end] = t;
+        sift_down(p, 0u, end);
+    }
+}
+
+gard_status_t gard_ring_cache_init(gard_ring_cache_t *c, uint32_t r_min, uint32_t r_max,
+                                   gard_ring_point_t *points, size_t capacity,
+                                   uint32_t *start, size_t start_len)
+{
+    if (c == NULL || points == NULL || start == NULL) {
+        return GARD_EINVAL;
+    }
+    const size_t need = gard_ring_cache_points(r_min, r_max);
+    if (need == 0u) {
+        return GARD_ERANGE;
+    }
+    if (capacity < need || start_len < (size_t)(r_max - r_min) + 2u) {
+        return GARD_ENOMEM;
+    }
+    uint32_t k = 0;
+    for (uint32_t r = r_min; r <= r_max; r++) {
+        start[r - r_min] = k;
+        const int32_t ri = (int32_t)r;
+        const uint32_t first = k;
+        for (int32_t dy = -ri - 1; dy <= ri + 1; dy++) {
+            for (int32_t dx = -ri - 1; dx <= ri + 1; dx++) {
+                if (!on_ring(dx, dy, ri)) {
+                    continue;
+                }
+                const float fx = (float)dx;
+                const float fy = (float)dy;
+                const float len = gard_norm2(fx, fy);
+                gard_ring_point_t *pt = &points[k++];
+                pt->dx = (int16_t)dx;
+                pt->dy = (int16_t)dy;
+                pt->ux = fx / len;
+                pt->uy = fy / len;
+                pt->pa = pseudo_angle(fx, fy);
+            }
+        }
+        sort_ring(&points[first], k - first);
+    }
+    start[r_max - r_min + 1u] = k;
+    c->points = points;
+    c->start = start;
+    c->r_min = (uint16_t)r_min;
+    c->r_max = (uint16_t)r_max;
+    return GARD_OK;
+}
+
+gard_view_t gard_view_of_map(const gard_map_t *m)
+{
+    const gard_view_t v = {&m->grid, 0u, 1u, 1u, 0u};
+    return v;
+}
+
+gard_status_t gard_ievc_params_check(const gard_ievc_params_t *p)
+{
+    if (p == NULL || !gard_finite(p->lookahead_s) || !gard_finite(p->recovery_speed_mm_s)) {
+        return GARD_EINVAL;
+    }
+    if (!(p->lookahead_s > 0.0f && p->lookahead_s <= 1.0f) ||
+        !(p->recovery_speed_mm_s >= 0.0f && p->recovery_speed_mm_s <= 1000.0f) ||
+        p->variant > (uint32_t)GARD_IEVC_PAPER) {
+        return GARD_ERANGE;
+    }
+    return GARD_OK;
+}
+
+/* First index of a ring (n points sorted by pa) with pa >= key, modulo n. */
+static uint32_t ring_lower_bound(const gard_ring_point_t *p, uint32_t n, float key)
+{
+    uint32_t lo = 0;
+    uint32_t hi = n;
+    while (lo < hi) {
+        const uint32_t mid = (lo + hi) / 2u;
+        if (p[mid].pa < key) {
+            lo = mid + 1u;
+        } else {
+            hi = mid;
+        }
+    }
+    return lo == n ? 0u : lo;
+}
+
+/* The best-aligned permitted candidate with positive alignment, by walking
+ * outward from V's direction; returns its index or -1. */
+static int32_t walk_forward(const gard_ring_point_t *p, uint32_t n, const gard_view_t *view,
+                            int32_t cx, int32_t cy, float vx, float vy)
+{
+    uint32_t right = ring_lower_bound(p, n, pseudo_angle(vx, vy));
+    uint32_t left = right == 0u ? n - 1u : right - 1u;
+    float dr = vx * p[right].ux + vy * p[right].uy;
+    float dl = vx * p[left].ux + vy * p[left].uy;
+    for (uint32_t steps = 0; steps < n; steps++) {
+        const int take_right = dr >= dl;
+        const uint32_t i = take_right ? right : left;
+        if ((take_right ? dr : dl) <= 0.0f) {
+            return -1;
+        }
+        if (gard_view_permitted(view, cx + p[i].dx, cy + p[i].dy)) {
+            return (int32_t)i;
+        }
+        if (take_right) {
+            right = right + 1u == n ? 0u : right + 1u;
+            dr = vx * p[right].ux + vy * p[right].uy;
+        } else {
+            left = left == 0u ? n - 1u : left - 1u;
+            dl = vx * p[left].ux + vy * p[left].uy;
+        }
+    }
+    return -1;
+}
+
+/* Best-aligned permitted point on one ring, any alignment; -1 if none. */
+static int32_t scan_ring(const gard_ring_point_t *p, uint32_t n, const gard_view_t *view,
+                         int32_t cx, int32_t cy, float vx, float vy)
+{
+    int32_t best = -1;
+    float best_dot = -INFINITY;
+    for (uint32_t i = 0; i < n; i++) {
+        if (!gard_view_permitted(view, cx + p[i].dx, cy + p[i].dy)) {
+            continue;
+        }
+        const float d = vx * p[i].ux + vy * p[i].uy;
+        if (d > best_dot) {
+            best_dot = d;
+            best = (int32_t)i;
+        }
+    }
+    return best;
+}
+
+/* Unit direction from the continuous cell position (fx, fy) to the chosen
+ * candidate, per the variant. */
+static void aim(uint32_t variant, const gard_ring_point_t *pt, int32_t cx, int32_t cy,
+                float fx, float fy, float *dx, float *dy)
+{
+    if (variant == (uint32_t)GARD_IEVC_PAPER) {
+        *dx = pt->ux;
+        *dy = pt->uy;
+        return;
+    }
+    const float tx = (float)(cx + pt->dx) + 0.5f - fx;
+    const float ty = (float)(cy + pt->dy) + 0.5f - fy;
+    const float len = gard_norm2(tx, ty);
+    *dx = tx / len;
+    *dy = ty / len;
+}
+
+gard_status_t gard_ievc_step(const gard_ievc_params_t *params, const gard_ring_cache_t *rings,
+                             const gard_map_t *map, const gard_view_t *view,
+                             const float p_mm[2], const float v_mm_s[2], float v_out_mm_s[2],
+                             uint32_t *flags)
+{
+    if (params == NULL || rings == NULL || rings->points == NULL || map == NULL ||
+        view == NULL || view->grid == NULL || p_mm == NULL || v_mm_s == NULL ||
+        v_out_mm_s == NULL || flags == NULL) {
+        return GARD_EINVAL;
+    }
+    if (!gard_finite(p_mm[0]) || !gard_finite(p_mm[1]) || !gard_finite(v_mm_s[0]) ||
+        !gard_finite(v_mm_s[1])) {
+        return GARD_EINVAL;
+    }
+    const float vx = v_mm_s[0];
+    const float vy = v_mm_s[1];
+    const float fx = gard_clampf((p_mm[0] - map->origin_mm[0]) * map->inv_res, -1.0e9f, 1.0e9f);
+    const float fy = gard_clampf((p_mm[1] - map->origin_mm[1]) * map->inv_res, -1.0e9f, 1.0e9f);
+    const int32_t cx = gard_floor_i32(fx);
+    const int32_t cy = gard_floor_i32(fy);
+    const int here = gard_view_permitted(view, cx, cy);
+    uint32_t f = here ? 0u : (uint32_t)GARD_FLAG_OUTSIDE;
+
+    const float speed = gard_norm2(vx, vy);
+    if (!(speed >= GARD_IEVC_SPEED_EPS_MM_S) || !gard_finite(speed)) {
+        v_out_mm_s[0] = 0.0f;
+        v_out_mm_s[1] = 0.0f;
+        *flags |= f;
+        return GARD_OK;
+    }
+    float rf = speed * params->lookahead_s * map->inv_res + 0.5f;
+    rf = gard_clampf(rf, (float)rings->r_min, (float)rings->r_max);
+    const uint32_t r = (uint32_t)rf;
+    const gard_ring_point_t *ring = rings->points + rings->start[r - rings->r_min];
+    const uint32_t n = rings->start[r - rings->r_min + 1u] - rings->start[r - rings->r_min];
+
+    const int32_t best = walk_forward(ring, n, view, cx, cy, vx, vy);
+    float dx;
+    float dy;
+    if (best >= 0) {
+        aim(params->variant, &ring[best], cx, cy, fx, fy, &dx, &dy);
+        const float proj = vx * dx + vy * dy;
+        const float m = proj > 0.0f ? proj : 0.0f;
+        v_out_mm_s[0] = m * dx;
+        v_out_mm_s[1] = m * dy;
+        if (m == 0.0f) {
+            f |= GARD_FLAG_BLOCKED;
+        }
+        *flags |= f;
+        return GARD_OK;
+    }
+    v_out_mm_s[0] = 0.0f;
+    v_out_mm_s[1] = 0.0f;
+    if (here || scan_ring(ring, n, view, cx, cy, vx, vy) >= 0) {
+        *flags |= f | GARD_FLAG_BLOCKED;
+        return GARD_OK;
+    }
+    /* Recovery: nearest ring that holds a permitted cell. */
+    for (uint32_t rr = rings->r_min; rr <= rings->r_max; rr++) {
+        const gard_ring_point_t *rp = rings->points + rings->start[rr - rings->r_min];
+        const uint32_t rn =
+            rings->start[rr - rings->r_min + 1u] - rings->start[rr - rings->r_min];
+        const int32_t k = scan_ring(rp, rn, view, cx, cy, vx, vy);
+        if (k >= 0) {
+            aim(GARD_IEVC_SUBCELL, &rp[k], cx, cy, fx, fy, &dx, &dy);
+            const float s = speed < params->recovery_speed_mm_s ? speed
+                                                                : params->recovery_speed_mm_s;
+            v_out_mm_s[0] = s * dx;
+            v_out_mm_s[1] = s * dy;
+            *flags |= f | GARD_FLAG_RECOVERING;
+            return GARD_OK;
+        }
+    }
+    *flags |= f | GARD_FLAG_LOST;
+    return GARD_OK;
+}

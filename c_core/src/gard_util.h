@@ -1,0 +1,40 @@
+/* gard_util.h — small numeric helpers shared by the c_core sources (private). */
+#ifndef GARD_UTIL_H
+#define GARD_UTIL_H
+
+#include <math.h>
+#include <stdint.h>
+#include <string.h>
+
+/* Finite test on the bit pattern: independent of compiler FP flags. */
+static inline int gard_finite(float v)
+{
+    uint32_t b;
+    memcpy(&b, &v, sizeof b);
+    return (b & 0x7F800000u) != 0x7F800000u;
+}
+
+static inline float gard_clampf(float v, float lo, float hi)
+{
+    return v < lo ? lo : (v > hi ? hi : v);
+}
+
+/* floor() to int32 with the argument clamped to +-2^30, so the conversion is
+ * always defined (huge or NaN inputs land on the clamp; NaN → -2^30). */
+static inline int32_t gard_floor_i32(float v)
+{
+    if (!(v > -1073741824.0f)) {
+        return -1073741824;
+    }
+    if (v > 1073741824.0f) {
+        return 1073741824;
+    }
+    return (int32_t)floorf(v);
+}
+
+static inline float gard_norm2(float x, float y)
+{
+    return sqrtf(x * x + y * y);
+}
+
+#endif /* GARD_UTIL_H */
