@@ -495,6 +495,19 @@ gard_status_t gard_grid_store_bits(const gard_grid_t *g, uint8_t *rows, size_t s
     return GARD_OK;
 }
 
+gard_status_t gard_grid_store_bytes(const gard_grid_t *g, uint8_t *out, size_t stride)
+{
+    if (g == NULL || out == NULL || g->bits != 8u || stride < g->width) {
+        return GARD_EINVAL;
+    }
+    for (uint32_t y = 0; y < g->height; y++) {
+        for (uint32_t x = 0; x < g->width; x++) {
+            out[(size_t)y * stride + x] = gard_grid_get(g, (int32_t)x, (int32_t)y, 0u);
+        }
+    }
+    return GARD_OK;
+}
+
 gard_status_t gard_grid_write_tile8(gard_grid_t *g, uint32_t tx, uint32_t ty,
                                     const uint8_t *cells)
 {

@@ -134,6 +134,9 @@ gard_status_t gard_grid_load_bits(gard_grid_t *g, const uint8_t *rows, size_t st
 /* Copy a 1-bit grid out to packed rows (same layout as load). O(cells / 8). */
 gard_status_t gard_grid_store_bits(const gard_grid_t *g, uint8_t *rows, size_t stride);
 
+/* Copy an 8-bit grid out to rows of bytes (out[y * stride + x]). O(cells). */
+gard_status_t gard_grid_store_bytes(const gard_grid_t *g, uint8_t *out, size_t stride);
+
 /*
  * Write one 32 x 32 tile of an 8-bit grid from cells[1024] (row-major within
  * the tile; cells beyond the grid edge are ignored). A uniform tile frees its

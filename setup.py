@@ -1,0 +1,3 @@
+from setuptools import setup
+
+setup(cffi_modules=["pygard/_build.py:ffibuilder"])
