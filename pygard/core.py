@@ -354,6 +354,7 @@ class ControlParams:
     workspace_max_mm: tuple = (650.0, 550.0)
     lookahead_s: float = 0.02
     recovery_speed_mm_s: float = 10.0
+    brake_mm_s2: float = 1600.0  # IEVC braking radius deceleration (0 = off)
     ievc_variant: str = "subcell"  # or "paper"
     path_speed_mm_s: float = 20.0
     path_dir: tuple = (1.0, 0.0)
@@ -379,6 +380,7 @@ class ControlParams:
         p.workspace_max_mm = list(self.workspace_max_mm)
         p.ievc.lookahead_s = self.lookahead_s
         p.ievc.recovery_speed_mm_s = self.recovery_speed_mm_s
+        p.ievc.brake_mm_s2 = self.brake_mm_s2
         p.ievc.variant = 0 if self.ievc_variant == "subcell" else 1
         p.path_speed_mm_s = self.path_speed_mm_s
         p.path_dir = list(self.path_dir)
@@ -429,9 +431,12 @@ class Controller:
         self.map = mrm
         self.spring = spring
         if rings is None:
-            # Radii up to the look-ahead at the speed limit, plus room for recovery.
-            r_max = min(255, max(8, int(math.ceil(self.params.v_max_mm_s * self.params.lookahead_s
-                                                  / mrm.res_mm)) + 4))
+            # Radii up to the reach at the speed limit, plus room for recovery.
+            v = self.params.v_max_mm_s
+            reach = v * self.params.lookahead_s
+            if self.params.brake_mm_s2 > 0:
+                reach = max(reach, v * v / (2 * self.params.brake_mm_s2))
+            r_max = min(255, max(8, int(math.ceil(reach / mrm.res_mm)) + 4))
             rings = RingCache(2, r_max)
         self.rings = rings
         self._c = ffi.new("gard_ctrl_t *")

@@ -21,6 +21,7 @@ void gard_ctrl_default_params(gard_ctrl_params_t *p)
     p->workspace_max_mm[1] = 550.0f;
     p->ievc.lookahead_s = 0.02f;
     p->ievc.recovery_speed_mm_s = 10.0f;
+    p->ievc.brake_mm_s2 = 1600.0f;
     p->ievc.variant = GARD_IEVC_SUBCELL;
     p->path_speed_mm_s = 20.0f;
     p->path_dir[0] = 1.0f;

@@ -146,11 +146,13 @@ gard_view_t gard_view_of_map(const gard_map_t *m)
 
 gard_status_t gard_ievc_params_check(const gard_ievc_params_t *p)
 {
-    if (p == NULL || !gard_finite(p->lookahead_s) || !gard_finite(p->recovery_speed_mm_s)) {
+    if (p == NULL || !gard_finite(p->lookahead_s) || !gard_finite(p->recovery_speed_mm_s) ||
+        !gard_finite(p->brake_mm_s2)) {
         return GARD_EINVAL;
     }
     if (!(p->lookahead_s > 0.0f && p->lookahead_s <= 1.0f) ||
         !(p->recovery_speed_mm_s >= 0.0f && p->recovery_speed_mm_s <= 1000.0f) ||
+        !(p->brake_mm_s2 >= 0.0f && p->brake_mm_s2 <= 1.0e5f) ||
         p->variant > (uint32_t)GARD_IEVC_PAPER) {
         return GARD_ERANGE;
     }
@@ -268,7 +270,12 @@ gard_status_t gard_ievc_step(const gard_ievc_params_t *params, const gard_ring_c
         *flags |= f;
         return GARD_OK;
     }
-    float rf = speed * params->lookahead_s * map->inv_res + 0.5f;
+    float reach = speed * params->lookahead_s;
+    if (params->brake_mm_s2 > 0.0f) {
+        const float stop = speed * speed / (2.0f * params->brake_mm_s2);
+        reach = stop > reach ? stop : reach;
+    }
+    float rf = gard_clampf(reach * map->inv_res, 0.0f, 1.0e6f) + 0.5f;
     rf = gard_clampf(rf, (float)rings->r_min, (float)rings->r_max);
     const uint32_t r = (uint32_t)rf;
     const gard_ring_point_t *ring = rings->points + rings->start[r - rings->r_min];

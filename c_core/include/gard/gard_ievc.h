@@ -8,9 +8,12 @@
  * output max(V.D, 0) * D.
  *
  * Decisions where the paper is silent (docs/algorithms.md has the why):
- *  - Radius: r = round(|V| * lookahead_s / res) clamped to the ring cache's
- *    [r_min, r_max] (r_min >= 1, default 2), so a slow but moving end-effector
- *    still has a circle and nothing divides by zero. |V| below
+ *  - Radius: r = round(max(|V| * lookahead_s, |V|^2 / (2 brake_mm_s2)) / res)
+ *    clamped to the ring cache's [r_min, r_max] (r_min >= 1, default 2), so
+ *    a slow but moving end-effector still has a circle and nothing divides
+ *    by zero. The braking term makes the circle reach at least as far as the
+ *    drives need to stop at their acceleration limit: a wall (or the end of
+ *    a line) that IEVC sees is one the end-effector can stop before. |V| below
  *    GARD_IEVC_SPEED_EPS_MM_S means "no motion requested": output 0.
  *  - Look-ahead: the paper's G_v is lookahead_s here (seconds); it must be
  *    several control periods (default 20 ms at 1 kHz) and sets the time
@@ -112,6 +115,7 @@ static inline int gard_view_permitted(const gard_view_t *v, int32_t x, int32_t y
 typedef struct {
     float lookahead_s;          /* (0, 1]; circle radius = |V| * lookahead */
     float recovery_speed_mm_s;  /* [0, 1000]; speed cap while RECOVERING */
+    float brake_mm_s2;          /* [0, 1e5]; deceleration for the braking radius, 0 = off */
     uint32_t variant;           /* gard_ievc_variant_t */
 } gard_ievc_params_t;
 
