@@ -267,7 +267,8 @@ class SpringForceMap:
         check(lib.gard_spring_init(self._c, mrm._c, shift, float(zone_mm), SPRING_METHODS[method],
                                    self._index, n_index, self._pool, int(pool_tiles) * 1024),
               f"SpringForceMap(zone_mm={zone_mm}, shift={shift}, method={method!r})")
-        nbytes = lib.gard_spring_scratch_bytes(self._c)
+        # Scratch for a whole row of tiles: the host can afford the fastest build.
+        nbytes = lib.gard_spring_scratch_bytes_run(self._c, int(self._c.grid.tiles_x))
         self._scratch = ffi.new("uint32_t[]", (nbytes + 3) // 4)
         self._scratch_bytes = ((nbytes + 3) // 4) * 4
         self.method = method

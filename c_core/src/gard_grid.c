@@ -509,9 +509,9 @@ gard_status_t gard_grid_store_bytes(const gard_grid_t *g, uint8_t *out, size_t s
 }
 
 gard_status_t gard_grid_write_tile8(gard_grid_t *g, uint32_t tx, uint32_t ty,
-                                    const uint8_t *cells)
+                                    const uint8_t *cells, size_t stride)
 {
-    if (g == NULL || cells == NULL || g->bits != 8u) {
+    if (g == NULL || cells == NULL || g->bits != 8u || stride < GARD_TILE) {
         return GARD_EINVAL;
     }
     if (tx >= g->tiles_x || ty >= g->tiles_y) {
@@ -524,8 +524,9 @@ gard_status_t gard_grid_write_tile8(gard_grid_t *g, uint32_t tx, uint32_t ty,
     const uint32_t ch = h < GARD_TILE ? h : GARD_TILE;
     int uniform = 1;
     for (uint32_t r = 0; r < ch && uniform; r++) {
+        const uint8_t *row = cells + (size_t)r * stride;
         for (uint32_t c = 0; c < cw; c++) {
-            if (cells[(r << GARD_TILE_SHIFT) + c] != cells[0]) {
+            if (row[c] != cells[0]) {
                 uniform = 0;
                 break;
             }
@@ -544,7 +545,26 @@ gard_status_t gard_grid_write_tile8(gard_grid_t *g, uint32_t tx, uint32_t ty,
         }
         *e = slot_take(g);
     }
-    memcpy(slot_ptr(g, *e), cells, GARD_TILE * GARD_TILE);
+    uint8_t *t = slot_ptr(g, *e);
+    for (uint32_t r = 0; r < GARD_TILE; r++) {
+        memcpy(t + (r << GARD_TILE_SHIFT), cells + (size_t)r * stride, GARD_TILE);
+    }
+    return GARD_OK;
+}
+
+gard_status_t gard_grid_fill_tile(gard_grid_t *g, uint32_t tx, uint32_t ty, uint32_t value)
+{
+    if (g == NULL || g->index == NULL || value > value_max(g->bits)) {
+        return GARD_EINVAL;
+    }
+    if (tx >= g->tiles_x || ty >= g->tiles_y) {
+        return GARD_ERANGE;
+    }
+    uint16_t *e = &g->index[ty * g->tiles_x + tx];
+    if (*e < GARD_GRID_UNIFORM) {
+        slot_release(g, *e);
+    }
+    *e = (uint16_t)(GARD_GRID_UNIFORM | value);
     return GARD_OK;
 }
 

@@ -27,49 +27,80 @@ static int32_t margin(const gard_spring_field_t *f)
     return f->method == (uint32_t)GARD_SPRING_PAPER_CONV ? 2 * kernel_radius(f) : f->zone_cells;
 }
 
-/* Scratch layout, all in one caller buffer (sizes for window side w). */
+/* Scratch for a run of k tiles along x, all in one caller buffer: the map
+ * window (w = 32k + 2M columns, h = 32 + 2M rows), its squared horizontal
+ * distances, one row of column minima, the run's output rows and, for the
+ * paper's method, the expanded map with its row prefix sums. */
 typedef struct {
-    uint8_t *mask;   /* w*w: sampled permitted cells of the window */
-    uint16_t *g;     /* w*w: horizontal distance to a permitted cell, capped */
-    int32_t *d2;     /* w*w: squared distance, capped */
-    uint8_t *e;      /* w*w: expanded map (paper method) */
-    uint16_t *pre;   /* w*(w+1): row prefix sums of e */
-    uint8_t *out;    /* 1024: the tile being built */
+    int32_t *best;  /* w */
+    uint16_t *g2;   /* w * h: squared horizontal distance, capped */
+    uint16_t *pre;  /* (w + 1) * h: row prefix sums of e (paper) */
+    uint8_t *mask;  /* w * h: the map sampled at field-cell centres */
+    uint8_t *e;     /* w * h: expanded map (paper) */
+    uint8_t *out;   /* 32j rows of 32k: the run's field values */
+    int32_t k;      /* tiles per run along x that fit */
+    int32_t j;      /* tile rows per run that fit */
 } scratch_t;
 
-static size_t window_side(const gard_spring_field_t *f)
+/* A run is k x j tiles; taller runs share each map row among more output
+ * rows (the window has 2M rows of margin whatever j is). */
+static size_t scratch_for(const gard_spring_field_t *f, size_t k, size_t j)
 {
-    return (size_t)(GARD_TILE + 2 * margin(f));
+    const size_t m = (size_t)margin(f);
+    const size_t w = GARD_TILE * k + 2u * m;
+    const size_t h = GARD_TILE * j + 2u * m;
+    size_t n = 4u * w + 2u * w * h + w * h + GARD_TILE * GARD_TILE * k * j;
+    if (f->method == (uint32_t)GARD_SPRING_PAPER_CONV) {
+        n += 2u * (w + 1u) * h + w * h;
+    }
+    return n;
 }
 
 size_t gard_spring_scratch_bytes(const gard_spring_field_t *f)
 {
-    if (f == NULL) {
-        return 0u;
-    }
-    const size_t w = window_side(f);
-    /* d2 first for alignment, then the 16-bit arrays, then bytes. */
-    return 4u * w * w + 2u * w * w + 2u * w * (w + 1u) + 2u * w * w + 1024u + 8u;
+    return f == NULL ? 0u : scratch_for(f, 1u, 1u);
+}
+
+size_t gard_spring_scratch_bytes_run(const gard_spring_field_t *f, uint32_t tiles)
+{
+    return f == NULL || tiles == 0u ? 0u : scratch_for(f, tiles, 4u);
 }
 
 static int scratch_split(const gard_spring_field_t *f, void *mem, size_t bytes, scratch_t *s)
 {
-    if (mem == NULL || bytes < gard_spring_scratch_bytes(f) || ((uintptr_t)mem & 3u) != 0u) {
+    if (mem == NULL || ((uintptr_t)mem & 3u) != 0u || bytes < scratch_for(f, 1u, 1u)) {
         return 0;
     }
-    const size_t w = window_side(f);
+    size_t k = 1u;
+    while (k < f->grid.tiles_x && scratch_for(f, k + 1u, 1u) <= bytes) {
+        k++;
+    }
+    size_t j = 1u;
+    while (j < 4u && j < f->grid.tiles_y && scratch_for(f, k, j + 1u) <= bytes) {
+        j++;
+    }
+    const size_t m = (size_t)margin(f);
+    const size_t w = GARD_TILE * k + 2u * m;
+    const size_t h = GARD_TILE * j + 2u * m;
     uint8_t *p = (uint8_t *)mem;
-    s->d2 = (int32_t *)(void *)p;
-    p += 4u * w * w;
-    s->g = (uint16_t *)(void *)p;
-    p += 2u * w * w;
-    s->pre = (uint16_t *)(void *)p;
-    p += 2u * w * (w + 1u);
+    s->best = (int32_t *)(void *)p;
+    p += 4u * w;
+    s->g2 = (uint16_t *)(void *)p;
+    p += 2u * w * h;
+    if (f->method == (uint32_t)GARD_SPRING_PAPER_CONV) {
+        s->pre = (uint16_t *)(void *)p;
+        p += 2u * (w + 1u) * h;
+        s->e = p;
+        p += w * h;
+    } else {
+        s->pre = NULL;
+        s->e = NULL;
+    }
     s->mask = p;
-    p += w * w;
-    s->e = p;
-    p += w * w;
+    p += w * h;
     s->out = p;
+    s->k = (int32_t)k;
+    s->j = (int32_t)j;
     return 1;
 }
 
@@ -154,14 +185,14 @@ static void sample_row(const gard_map_t *map, uint32_t shift, int32_t fx0, int32
     }
 }
 
-/* Horizontal distance (cells) of each window cell to a permitted cell of its
- * row, capped at cap + 1. Two sweeps per row. */
-static void row_distance(const uint8_t *mask, uint16_t *g, int32_t w, int32_t cap)
+/* Squared horizontal distance (cells) of each window cell to a permitted
+ * cell of its row, capped at (cap + 1)^2. Two sweeps per row. */
+static void row_distance2(const uint8_t *mask, uint16_t *g2, int32_t w, int32_t h, int32_t cap)
 {
     const int32_t far = cap + 1;
-    for (int32_t y = 0; y < w; y++) {
+    for (int32_t y = 0; y < h; y++) {
         const uint8_t *m = mask + (size_t)y * (size_t)w;
-        uint16_t *gr = g + (size_t)y * (size_t)w;
+        uint16_t *gr = g2 + (size_t)y * (size_t)w;
         int32_t d = far;
         for (int32_t x = 0; x < w; x++) {
             d = m[x] ? 0 : (d < far ? d + 1 : far);
@@ -170,34 +201,34 @@ static void row_distance(const uint8_t *mask, uint16_t *g, int32_t w, int32_t ca
         d = far;
         for (int32_t x = w; x-- > 0;) {
             d = m[x] ? 0 : (d < far ? d + 1 : far);
-            if (d < gr[x]) {
-                gr[x] = (uint16_t)d;
-            }
+            const int32_t g = d < (int32_t)gr[x] ? d : (int32_t)gr[x];
+            gr[x] = (uint16_t)(g * g);
         }
     }
 }
 
-/* Squared Euclidean distance to the nearest permitted cell, capped at
- * (cap + 1)^2, for the sub-window [ox, ox + n) x [oy, oy + n); needs cap
- * rows above and below in g. Searching dy outward stops once dy^2 alone
- * beats the best, so cells near a boundary are cheap. */
-static void column_distance(const uint16_t *g, int32_t w, int32_t ox, int32_t oy, int32_t n,
-                            int32_t cap, int32_t *d2)
+/* Squared Euclidean distance to the nearest permitted cell within cap rows,
+ * for n cells of window row y from column x0: best[i] = min over |dy| <= cap
+ * of dy^2 + g2[y + dy][x0 + i]. Branch-free inner loop over contiguous
+ * cells (vectorises); stops early once dy^2 alone exceeds every best. */
+static void column_min(const uint16_t *g2, int32_t w, int32_t y, int32_t x0, int32_t n,
+                       int32_t cap, int32_t *best)
 {
-    const int32_t far2 = (cap + 1) * (cap + 1);
-    for (int32_t y = 0; y < n; y++) {
-        for (int32_t x = 0; x < n; x++) {
-            const uint16_t *col = g + (size_t)(oy + y) * (size_t)w + (size_t)(ox + x);
-            int32_t best = (int32_t)col[0] * (int32_t)col[0];
-            best = best < far2 ? best : far2;
-            for (int32_t dy = 1; dy <= cap && dy * dy < best; dy++) {
-                const int32_t a = (int32_t)col[(ptrdiff_t)dy * w];
-                const int32_t b = (int32_t)col[-(ptrdiff_t)dy * w];
-                const int32_t m = a < b ? a : b;
-                const int32_t c = dy * dy + m * m;
-                best = c < best ? c : best;
-            }
-            d2[y * n + x] = best;
+    const uint16_t *c = g2 + (size_t)y * (size_t)w + (size_t)x0;
+    int32_t worst = 0;
+    for (int32_t i = 0; i < n; i++) {
+        best[i] = (int32_t)c[i];
+        worst = best[i] > worst ? best[i] : worst;
+    }
+    for (int32_t dy = 1; dy <= cap && dy * dy < worst; dy++) {
+        const uint16_t *a = c + (ptrdiff_t)dy * w;
+        const uint16_t *b = c - (ptrdiff_t)dy * w;
+        const int32_t dy2 = dy * dy;
+        worst = 0;
+        for (int32_t i = 0; i < n; i++) {
+            const int32_t m = (int32_t)(a[i] < b[i] ? a[i] : b[i]) + dy2;
+            best[i] = m < best[i] ? m : best[i];
+            worst = best[i] > worst ? best[i] : worst;
         }
     }
 }
@@ -207,57 +238,62 @@ static uint8_t quantise(float frac)
     return (uint8_t)(gard_clampf(frac, 0.0f, 1.0f) * 255.0f + 0.5f);
 }
 
-/* Values of tile (tx, ty) into s->out (1024 cells, row-major). */
-static void build_tile(const gard_spring_field_t *f, const gard_map_t *map, uint32_t tx,
-                       uint32_t ty, const scratch_t *s)
+/* Field values of k x j tiles (from tile tx0, ty) into s->out. */
+static void build_run(const gard_spring_field_t *f, const gard_map_t *map, uint32_t tx0,
+                      int32_t k, uint32_t ty, int32_t j, const scratch_t *s)
 {
     const int32_t mg = margin(f);
-    const int32_t w = GARD_TILE + 2 * mg;
-    const int32_t wx0 = (int32_t)(tx << GARD_TILE_SHIFT) - mg;
+    const int32_t w = GARD_TILE * k + 2 * mg;
+    const int32_t h = GARD_TILE * j + 2 * mg;
+    const int32_t oh = GARD_TILE * j;
+    const int32_t ow = GARD_TILE * k;
+    const int32_t wx0 = (int32_t)(tx0 << GARD_TILE_SHIFT) - mg;
     const int32_t wy0 = (int32_t)(ty << GARD_TILE_SHIFT) - mg;
-    for (int32_t y = 0; y < w; y++) {
+    for (int32_t y = 0; y < h; y++) {
         sample_row(map, f->shift, wx0, wy0 + y, w, s->mask + (size_t)y * (size_t)w);
     }
+    row_distance2(s->mask, s->g2, w, h, mg);
     if (f->method == (uint32_t)GARD_SPRING_DISTANCE) {
-        const int32_t cap = f->zone_cells;
-        row_distance(s->mask, s->g, w, cap);
-        column_distance(s->g, w, mg, mg, GARD_TILE, cap, s->d2);
         const float inv = 1.0f / (float)f->zone_cells;
-        for (int32_t i = 0; i < GARD_TILE * GARD_TILE; i++) {
-            s->out[i] = quantise(sqrtf((float)s->d2[i]) * inv);
+        for (int32_t r = 0; r < oh; r++) {
+            column_min(s->g2, w, mg + r, mg, ow, f->zone_cells, s->best);
+            uint8_t *o = s->out + (size_t)r * (size_t)ow;
+            for (int32_t i = 0; i < ow; i++) {
+                o[i] = quantise(sqrtf((float)s->best[i]) * inv);
+            }
         }
         return;
     }
-    /* Paper: expanded map E = (distance <= rk), then 1 - (E conv disc) / |disc|. */
+    /* Paper: expanded map E = (distance <= rk) over the run +- rk, then
+     * 1 - (E conv disc) / |disc| from row prefix sums of E. */
     const int32_t rk = kernel_radius(f);
-    const int32_t n = GARD_TILE + 2 * rk;
-    row_distance(s->mask, s->g, w, rk);
-    column_distance(s->g, w, rk, rk, n, rk, s->d2);
-    for (int32_t i = 0; i < n * n; i++) {
-        s->e[i] = s->d2[i] <= rk * rk ? 1u : 0u;
-    }
-    for (int32_t y = 0; y < n; y++) {
-        uint16_t *pr = s->pre + (size_t)y * (size_t)(n + 1);
+    const int32_t ew = ow + 2 * rk;
+    const int32_t eh = oh + 2 * rk;
+    for (int32_t r = 0; r < eh; r++) {
+        column_min(s->g2, w, mg - rk + r, mg - rk, ew, rk, s->best);
+        uint16_t *pr = s->pre + (size_t)r * (size_t)(ew + 1);
         pr[0] = 0;
-        for (int32_t x = 0; x < n; x++) {
-            pr[x + 1] = (uint16_t)(pr[x] + s->e[y * n + x]);
+        for (int32_t i = 0; i < ew; i++) {
+            pr[i + 1] = (uint16_t)(pr[i] + (s->best[i] <= rk * rk ? 1u : 0u));
         }
     }
     int32_t area = 0;
-    for (int32_t dy = -rk; dy <= rk; dy++) {
-        const int32_t h = (int32_t)floorf(sqrtf((float)(rk * rk - dy * dy)));
-        area += 2 * h + 1;
+    int32_t half[MAX_ZONE_CELLS + 1];
+    for (int32_t dy = 0; dy <= rk; dy++) {
+        half[dy] = (int32_t)floorf(sqrtf((float)(rk * rk - dy * dy)));
+        area += (dy == 0 ? 1 : 2) * (2 * half[dy] + 1);
     }
     const float inv_area = 1.0f / (float)area;
-    for (int32_t y = 0; y < GARD_TILE; y++) {
-        for (int32_t x = 0; x < GARD_TILE; x++) {
+    for (int32_t r = 0; r < oh; r++) {
+        uint8_t *o = s->out + (size_t)r * (size_t)ow;
+        for (int32_t i = 0; i < ow; i++) {
             int32_t count = 0;
             for (int32_t dy = -rk; dy <= rk; dy++) {
-                const int32_t h = (int32_t)floorf(sqrtf((float)(rk * rk - dy * dy)));
-                const uint16_t *pr = s->pre + (size_t)(y + rk + dy) * (size_t)(n + 1);
-                count += (int32_t)pr[x + rk + h + 1] - (int32_t)pr[x + rk - h];
+                const int32_t hw = half[dy < 0 ? -dy : dy];
+                const uint16_t *pr = s->pre + (size_t)(r + rk + dy) * (size_t)(ew + 1);
+                count += (int32_t)pr[i + rk + hw + 1] - (int32_t)pr[i + rk - hw];
             }
-            s->out[y * GARD_TILE + x] = quantise(1.0f - (float)count * inv_area);
+            o[i] = quantise(1.0f - (float)count * inv_area);
         }
     }
 }
@@ -287,20 +323,57 @@ static int32_t tile_shortcut(const gard_spring_field_t *f, const gard_map_t *map
     return -1;
 }
 
+static gard_status_t write_run(gard_spring_field_t *f, uint32_t tx0, int32_t k, uint32_t ty0,
+                               int32_t j, const uint8_t *out)
+{
+    const size_t stride = (size_t)(GARD_TILE * k);
+    for (int32_t r = 0; r < j; r++) {
+        for (int32_t i = 0; i < k; i++) {
+            const uint8_t *t = out + (size_t)(r * GARD_TILE) * stride + (size_t)(GARD_TILE * i);
+            if (gard_grid_write_tile8(&f->grid, tx0 + (uint32_t)i, ty0 + (uint32_t)r, t, stride) !=
+                GARD_OK) {
+                f->valid = 0;
+                return GARD_ENOMEM;
+            }
+        }
+    }
+    return GARD_OK;
+}
+
+/* Recompute tiles [tx0, tx1) x [ty0, ty1) in bands of s->j tile rows: a
+ * column of the band whose tiles are all uniform is written directly, the
+ * others in runs of up to s->k columns that share one map window. */
 static gard_status_t rebuild_tiles(gard_spring_field_t *f, const gard_map_t *map, uint32_t tx0,
                                    uint32_t ty0, uint32_t tx1, uint32_t ty1, const scratch_t *s)
 {
-    for (uint32_t ty = ty0; ty < ty1; ty++) {
-        for (uint32_t tx = tx0; tx < tx1; tx++) {
-            const int32_t u = tile_shortcut(f, map, tx, ty);
-            if (u >= 0) {
-                memset(s->out, u, 1024u);
-            } else {
-                build_tile(f, map, tx, ty, s);
+    for (uint32_t ty = ty0; ty < ty1; ty += (uint32_t)s->j) {
+        const int32_t jj = (int32_t)(ty1 - ty) < s->j ? (int32_t)(ty1 - ty) : s->j;
+        uint32_t run0 = tx0;
+        int32_t run = 0;
+        for (uint32_t tx = tx0; tx <= tx1; tx++) {
+            int needs = 0;
+            for (int32_t r = 0; tx < tx1 && r < jj && !needs; r++) {
+                needs = tile_shortcut(f, map, tx, ty + (uint32_t)r) < 0;
             }
-            if (gard_grid_write_tile8(&f->grid, tx, ty, s->out) != GARD_OK) {
-                f->valid = 0;
-                return GARD_ENOMEM;
+            if (needs) {
+                if (run == 0) {
+                    run0 = tx;
+                }
+                run++;
+                if (run < s->k) {
+                    continue;
+                }
+            }
+            if (run > 0) {
+                build_run(f, map, run0, run, ty, jj, s);
+                if (write_run(f, run0, run, ty, jj, s->out) != GARD_OK) {
+                    return GARD_ENOMEM;
+                }
+                run = 0;
+            }
+            for (int32_t r = 0; tx < tx1 && !needs && r < jj; r++) {
+                const int32_t u = tile_shortcut(f, map, tx, ty + (uint32_t)r);
+                (void)gard_grid_fill_tile(&f->grid, tx, ty + (uint32_t)r, (uint32_t)u);
             }
         }
     }

@@ -69,6 +69,7 @@ typedef struct {
 } gard_spring_field_t;
 uint32_t gard_spring_field_side(uint32_t map_cells, uint32_t shift);
 size_t gard_spring_scratch_bytes(const gard_spring_field_t *f);
+size_t gard_spring_scratch_bytes_run(const gard_spring_field_t *f, uint32_t tiles);
 gard_status_t gard_spring_init(gard_spring_field_t *f, const gard_map_t *map, uint32_t shift,
                                float zone_mm, uint32_t method, uint16_t *index,
                                size_t index_len, void *pool, size_t pool_bytes);

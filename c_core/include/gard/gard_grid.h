@@ -138,12 +138,16 @@ gard_status_t gard_grid_store_bits(const gard_grid_t *g, uint8_t *rows, size_t s
 gard_status_t gard_grid_store_bytes(const gard_grid_t *g, uint8_t *out, size_t stride);
 
 /*
- * Write one 32 x 32 tile of an 8-bit grid from cells[1024] (row-major within
- * the tile; cells beyond the grid edge are ignored). A uniform tile frees its
- * slot. ENOMEM (tile unchanged) if a slot is needed and the pool is full.
+ * Write one 32 x 32 tile of an 8-bit grid from cells (row r of the tile at
+ * cells + r * stride, stride >= 32; cells beyond the grid edge are ignored).
+ * A uniform tile frees its slot. ENOMEM (tile unchanged) if a slot is
+ * needed and the pool is full.
  */
 gard_status_t gard_grid_write_tile8(gard_grid_t *g, uint32_t tx, uint32_t ty,
-                                    const uint8_t *cells);
+                                    const uint8_t *cells, size_t stride);
+
+/* Make tile (tx, ty) uniform = value, releasing its slot. O(1). */
+gard_status_t gard_grid_fill_tile(gard_grid_t *g, uint32_t tx, uint32_t ty, uint32_t value);
 
 /* 1 if every cell of the tile covering a cell range is uniform = value. */
 int gard_grid_region_uniform(const gard_grid_t *g, int32_t x0, int32_t y0,

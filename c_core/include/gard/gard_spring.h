@@ -55,8 +55,13 @@ typedef struct {
 /* Field cells along x and y for a map and shift (ceil). */
 uint32_t gard_spring_field_side(uint32_t map_cells, uint32_t shift);
 
-/* Scratch bytes a build/update needs for this zone (in field cells). */
+/* Scratch bytes a build/update needs at least (one tile at a time). */
 size_t gard_spring_scratch_bytes(const gard_spring_field_t *f);
+
+/* Scratch bytes to process runs of `tiles` neighbouring tiles at once: the
+ * map window is shared, so builds get faster with more scratch (the host
+ * gives a row of tiles; an MCU gives the minimum). */
+size_t gard_spring_scratch_bytes_run(const gard_spring_field_t *f, uint32_t tiles);
 
 /*
  * Initialise an empty (invalid) field for `map`: shift in [0, 4], zone_mm
