@@ -19,7 +19,7 @@ ffibuilder.set_source(
     include_dirs=[str(CORE / "include"), str(CORE / "src")],
     # Same FP rules as the firmware build: no contraction, so host results
     # match the Cortex-M4F bit for bit.
-    extra_compile_args=["-std=c99", "-O3", "-ffp-contract=off", "-fno-math-errno"],
+    extra_compile_args=["-std=c99", "-O3", "-march=native", "-ffp-contract=off", "-fno-math-errno"],
     libraries=["m"],
 )
 

@@ -36,6 +36,7 @@ typedef struct {
     uint16_t *g2;   /* w * h: squared horizontal distance, capped */
     uint16_t *pre;  /* (w + 1) * h: row prefix sums of e (paper) */
     uint8_t *mask;  /* w * h: the map sampled at field-cell centres */
+    uint8_t *vn;    /* w * h: rows to the nearest row with a finite g2, capped */
     uint8_t *e;     /* w * h: expanded map (paper) */
     uint8_t *out;   /* 32j rows of 32k: the run's field values */
     int32_t k;      /* tiles per run along x that fit */
@@ -49,7 +50,7 @@ static size_t scratch_for(const gard_spring_field_t *f, size_t k, size_t j)
     const size_t m = (size_t)margin(f);
     const size_t w = GARD_TILE * k + 2u * m;
     const size_t h = GARD_TILE * j + 2u * m;
-    size_t n = 4u * w + 2u * w * h + w * h + GARD_TILE * GARD_TILE * k * j;
+    size_t n = 4u * w + 2u * w * h + 2u * w * h + GARD_TILE * GARD_TILE * k * j;
     if (f->method == (uint32_t)GARD_SPRING_PAPER_CONV) {
         n += 2u * (w + 1u) * h + w * h;
     }
@@ -97,6 +98,8 @@ static int scratch_split(const gard_spring_field_t *f, void *mem, size_t bytes, 
         s->e = NULL;
     }
     s->mask = p;
+    p += w * h;
+    s->vn = p;
     p += w * h;
     s->out = p;
     s->k = (int32_t)k;
@@ -186,49 +189,102 @@ static void sample_row(const gard_map_t *map, uint32_t shift, int32_t fx0, int32
 }
 
 /* Squared horizontal distance (cells) of each window cell to a permitted
- * cell of its row, capped at (cap + 1)^2. Two sweeps per row. */
+ * cell of its row, capped at (cap + 1)^2. Rows are cut into runs with memchr
+ * (permitted runs are 0, a prohibited run between permitted cells at p and q
+ * is min(x - p, q - x, cap + 1)^2), so each inner loop is branch-free and
+ * uniform stretches cost little. */
 static void row_distance2(const uint8_t *mask, uint16_t *g2, int32_t w, int32_t h, int32_t cap)
 {
     const int32_t far = cap + 1;
+    const int32_t far_pos = INT32_MAX / 4; /* "no permitted cell on this side" */
     for (int32_t y = 0; y < h; y++) {
         const uint8_t *m = mask + (size_t)y * (size_t)w;
         uint16_t *gr = g2 + (size_t)y * (size_t)w;
-        int32_t d = far;
-        for (int32_t x = 0; x < w; x++) {
-            d = m[x] ? 0 : (d < far ? d + 1 : far);
-            gr[x] = (uint16_t)d;
+        int32_t x = 0;
+        int32_t left = -far_pos; /* last permitted cell before x */
+        while (x < w) {
+            if (m[x]) {
+                const uint8_t *z = memchr(m + x, 0, (size_t)(w - x));
+                const int32_t e = z == NULL ? w : (int32_t)(z - m);
+                memset(gr + x, 0, sizeof(uint16_t) * (size_t)(e - x));
+                left = e - 1;
+                x = e;
+                continue;
+            }
+            const uint8_t *o = memchr(m + x, 1, (size_t)(w - x));
+            const int32_t e = o == NULL ? w : (int32_t)(o - m);
+            const int32_t right = o == NULL ? far_pos : e;
+            for (int32_t i = x; i < e; i++) {
+                int32_t d = i - left;
+                const int32_t dr = right - i;
+                d = dr < d ? dr : d;
+                d = d < far ? d : far;
+                gr[i] = (uint16_t)(d * d);
+            }
+            x = e;
         }
-        d = far;
-        for (int32_t x = w; x-- > 0;) {
-            d = m[x] ? 0 : (d < far ? d + 1 : far);
-            const int32_t g = d < (int32_t)gr[x] ? d : (int32_t)gr[x];
-            gr[x] = (uint16_t)(g * g);
+    }
+}
+
+/* For each window cell, the vertical distance (rows, capped at cap + 1) to
+ * the nearest row of its column with a finite horizontal distance. Cells
+ * with vn > cap are beyond the zone whatever the column search finds. Two
+ * sweeps over rows, each a contiguous loop over x. */
+static void vertical_near(const uint16_t *g2, uint8_t *vn, int32_t w, int32_t h, int32_t cap)
+{
+    const int32_t far2 = (cap + 1) * (cap + 1);
+    const uint8_t far = (uint8_t)(cap + 1);
+    for (int32_t y = 0; y < h; y++) {
+        const uint16_t *g = g2 + (size_t)y * (size_t)w;
+        uint8_t *v = vn + (size_t)y * (size_t)w;
+        const uint8_t *above = y > 0 ? v - w : NULL;
+        for (int32_t x = 0; x < w; x++) {
+            const uint8_t up = above != NULL ? (uint8_t)(above[x] < far ? above[x] + 1 : far) : far;
+            v[x] = (int32_t)g[x] < far2 ? 0u : up;
+        }
+    }
+    for (int32_t y = h - 1; y-- > 0;) {
+        uint8_t *v = vn + (size_t)y * (size_t)w;
+        const uint8_t *below = v + w;
+        for (int32_t x = 0; x < w; x++) {
+            const uint8_t dn = (uint8_t)(below[x] < far ? below[x] + 1 : far);
+            v[x] = dn < v[x] ? dn : v[x];
         }
     }
 }
 
 /* Squared Euclidean distance to the nearest permitted cell within cap rows,
  * for n cells of window row y from column x0: best[i] = min over |dy| <= cap
- * of dy^2 + g2[y + dy][x0 + i]. Branch-free inner loop over contiguous
- * cells (vectorises); stops early once dy^2 alone exceeds every best. */
-static void column_min(const uint16_t *g2, int32_t w, int32_t y, int32_t x0, int32_t n,
-                       int32_t cap, int32_t *best)
+ * of dy^2 + g2[y + dy][x0 + i]. Works in 32-cell segments, each stopping once
+ * dy^2 exceeds the best of every cell that can still improve (cells whose
+ * column has nothing finite within cap rows cannot). The inner loops are
+ * branch-free over contiguous cells (they vectorise). */
+static void column_min(const uint16_t *g2, const uint8_t *vn, int32_t w, int32_t y, int32_t x0,
+                       int32_t n, int32_t cap, int32_t *best)
 {
-    const uint16_t *c = g2 + (size_t)y * (size_t)w + (size_t)x0;
-    int32_t worst = 0;
-    for (int32_t i = 0; i < n; i++) {
-        best[i] = (int32_t)c[i];
-        worst = best[i] > worst ? best[i] : worst;
-    }
-    for (int32_t dy = 1; dy <= cap && dy * dy < worst; dy++) {
-        const uint16_t *a = c + (ptrdiff_t)dy * w;
-        const uint16_t *b = c - (ptrdiff_t)dy * w;
-        const int32_t dy2 = dy * dy;
-        worst = 0;
-        for (int32_t i = 0; i < n; i++) {
-            const int32_t m = (int32_t)(a[i] < b[i] ? a[i] : b[i]) + dy2;
-            best[i] = m < best[i] ? m : best[i];
-            worst = best[i] > worst ? best[i] : worst;
+    for (int32_t s0 = 0; s0 < n; s0 += GARD_TILE) {
+        const int32_t sn = n - s0 < GARD_TILE ? n - s0 : GARD_TILE;
+        const size_t at = (size_t)y * (size_t)w + (size_t)(x0 + s0);
+        const uint16_t *c = g2 + at;
+        const uint8_t *v = vn + at;
+        int32_t *b = best + s0;
+        int32_t worst = 0;
+        for (int32_t i = 0; i < sn; i++) {
+            b[i] = (int32_t)c[i];
+            const int32_t live = v[i] <= cap ? b[i] : 0;
+            worst = live > worst ? live : worst;
+        }
+        for (int32_t dy = 1; dy <= cap && dy * dy < worst; dy++) {
+            const uint16_t *pa = c + (ptrdiff_t)dy * w;
+            const uint16_t *pb = c - (ptrdiff_t)dy * w;
+            const int32_t dy2 = dy * dy;
+            worst = 0;
+            for (int32_t i = 0; i < sn; i++) {
+                const int32_t m = (int32_t)(pa[i] < pb[i] ? pa[i] : pb[i]) + dy2;
+                b[i] = m < b[i] ? m : b[i];
+                const int32_t live = v[i] <= cap ? b[i] : 0;
+                worst = live > worst ? live : worst;
+            }
         }
     }
 }
@@ -253,10 +309,11 @@ static void build_run(const gard_spring_field_t *f, const gard_map_t *map, uint3
         sample_row(map, f->shift, wx0, wy0 + y, w, s->mask + (size_t)y * (size_t)w);
     }
     row_distance2(s->mask, s->g2, w, h, mg);
+    vertical_near(s->g2, s->vn, w, h, mg);
     if (f->method == (uint32_t)GARD_SPRING_DISTANCE) {
         const float inv = 1.0f / (float)f->zone_cells;
         for (int32_t r = 0; r < oh; r++) {
-            column_min(s->g2, w, mg + r, mg, ow, f->zone_cells, s->best);
+            column_min(s->g2, s->vn, w, mg + r, mg, ow, f->zone_cells, s->best);
             uint8_t *o = s->out + (size_t)r * (size_t)ow;
             for (int32_t i = 0; i < ow; i++) {
                 o[i] = quantise(sqrtf((float)s->best[i]) * inv);
@@ -270,7 +327,7 @@ static void build_run(const gard_spring_field_t *f, const gard_map_t *map, uint3
     const int32_t ew = ow + 2 * rk;
     const int32_t eh = oh + 2 * rk;
     for (int32_t r = 0; r < eh; r++) {
-        column_min(s->g2, w, mg - rk + r, mg - rk, ew, rk, s->best);
+        column_min(s->g2, s->vn, w, mg - rk + r, mg - rk, ew, rk, s->best);
         uint16_t *pr = s->pre + (size_t)r * (size_t)(ew + 1);
         pr[0] = 0;
         for (int32_t i = 0; i < ew; i++) {

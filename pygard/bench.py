@@ -1,0 +1,176 @@
+"""``gard bench``: speed and memory of the core, measured, not assumed.
+
+Step times are measured in C around each ``gard_ctrl_step`` call
+(clock_gettime, so ~20-40 ns of timer cost is included in every figure) on
+input sequences recorded from closed-loop runs of each mode on each
+2200 x 1700 map; the controller is re-created so the replay sees exactly the
+recorded states. Percentiles are over all steps of one run.
+"""
+from __future__ import annotations
+
+import datetime
+import json
+import os
+import platform
+import time
+
+import numpy as np
+
+from . import benchmaps, maps
+from ._gard import ffi, lib
+from .core import ControlParams, Controller, Plant, SpringForceMap
+from .errors import check
+
+DT_S = 0.001
+ZONE_MM = 12.0
+MODES = ["powered", "transparent", "aan_hard", "aan_soft", "guided"]
+
+
+def machine() -> dict:
+    cpu = platform.processor() or platform.machine()
+    try:
+        with open("/proc/cpuinfo") as f:
+            for line in f:
+                if line.startswith("model name"):
+                    cpu = line.split(":", 1)[1].strip()
+                    break
+    except OSError:
+        pass
+    return {"cpu": cpu, "cores": os.cpu_count(), "python": platform.python_version(),
+            "system": platform.platform(), "date": datetime.date.today().isoformat()}
+
+
+def _start(name: str):
+    return {"line": (100.0, 212.5), "circle": (275.0 + 180.0, 212.5), "maze": (12.5, 12.5)}[name]
+
+
+def mode_params(mode: str) -> ControlParams:
+    """The parameters of the accuracy experiments (pygard.experiments), with
+    Powered at the motors' full 160 mm/s."""
+    p = ControlParams(mass_kg=3.0, friction_mu=0.02, k_n_per_mm=1.0, c_n_s_per_mm=0.02)
+    if mode == "powered":
+        p = p.replace(path_speed_mm_s=160.0)
+    if mode == "guided":
+        p = p.replace(path_speed_mm_s=50.0, mass_kg=2.0)
+    return p
+
+
+def _record(mrm, spring, mode, n, start):
+    c = Controller(mrm, mode_params(mode), spring=spring if mode in ("aan_soft", "guided") else None)
+    c.set_mode(mode, start)
+    t = np.arange(n) * DT_S
+    # The hand sweeps a circle of 150 mm through the map at up to ~160 mm/s.
+    cx, cy = start
+    targets = np.column_stack([cx + 150 * np.sin(1.0 * t), cy + 150 * np.sin(0.7 * t)])
+    tr = c.run(n, DT_S, start, Plant(), hand_target_mm=targets, hand_k_n_per_mm=0.3, hand_f_max_n=40.0)
+    inputs = ffi.new("gard_ctrl_input_t[]", n)
+    buf = np.frombuffer(ffi.buffer(inputs), dtype=np.float32).reshape(n, 7)
+    buf[:, 0:2] = tr.pos_mm
+    buf[:, 2:4] = tr.vel_mm_s
+    buf[:, 4:6] = tr.force_n
+    buf[:, 6] = DT_S
+    speed = np.hypot(*tr.vel_mm_s.T)
+    return inputs, float(speed.max())
+
+
+def time_steps(mrm, spring, mode, n=20000, start=(0.0, 0.0)) -> dict:
+    inputs, vmax = _record(mrm, spring, mode, n, start)
+    c = Controller(mrm, mode_params(mode), spring=spring if mode in ("aan_soft", "guided") else None)
+    c.set_mode(mode, start)
+    ns = np.zeros(n, dtype=np.uint64)
+    check(lib.gard_bench_steps(c._c, inputs, n, ffi.from_buffer("uint64_t[]", ns)), "bench steps")
+    ns = ns.astype(np.float64)
+    return {"median": float(np.median(ns)), "p99": float(np.percentile(ns, 99)),
+            "p9999": float(np.percentile(ns, 99.99)), "max": float(ns.max()),
+            "mean": float(ns.mean()), "max_speed_mm_s": vmax}
+
+
+def time_spring(mrm, method, repeat) -> float:
+    s = SpringForceMap(mrm, ZONE_MM, method=method, build=False)
+    ts = []
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        s.build()
+        ts.append(time.perf_counter() - t0)
+    return float(np.median(ts) * 1e3)
+
+
+def time_edit(mrm, spring, repeat=21) -> dict:
+    """50 x 50 mm edits (alternately paint and erase) with the spring field
+    update, across the map; median and max in microseconds."""
+    rng = np.random.default_rng(0)
+    x1, y1 = mrm.extent_mm[1], mrm.extent_mm[3]
+    total, edit_only = [], []
+    for i in range(repeat):
+        x = rng.uniform(10, x1 - 60)
+        y = rng.uniform(10, y1 - 60)
+        t0 = time.perf_counter_ns()
+        r = mrm.rect(x, y, x + 50, y + 50, permitted=bool(i % 2 == 0))
+        t1 = time.perf_counter_ns()
+        spring.update(r)
+        t2 = time.perf_counter_ns()
+        total.append((t2 - t0) / 1e3)
+        edit_only.append((t1 - t0) / 1e3)
+    return {"median": float(np.median(total)), "max": float(np.max(total)),
+            "map_edit_median": float(np.median(edit_only))}
+
+
+def run(quick: bool = False, progress=None) -> dict:
+    n = 4000 if quick else 20000
+    out = {"machine": machine(), "dt_s": DT_S, "zone_mm": ZONE_MM,
+           "map_cells": [benchmaps.W, benchmaps.H], "map_res_mm": benchmaps.RES,
+           "params": {m: mode_params(m).as_dict() for m in MODES},
+           "step_ns": {m: {} for m in MODES}, "spring_map_ms": {}, "spring_map_paper_ms": {},
+           "edit_update_us": {}, "map_bytes": {}, "paper_step_ns": 10000.0}
+    for name, make in benchmaps.ALL.items():
+        if progress:
+            progress(f"map {name}")
+        mrm = make()
+        spring = SpringForceMap(mrm, ZONE_MM)
+        out["map_bytes"][name] = {"byte_per_cell": mrm.width * mrm.height,
+                                  "bitpacked": (mrm.width * mrm.height + 7) // 8,
+                                  "tiled": mrm.bytes_used, "spring_tiled": spring.bytes_used}
+        out["spring_map_ms"][name] = time_spring(mrm, "distance", 3 if quick else 7)
+        out["spring_map_paper_ms"][name] = time_spring(mrm, "paper", 1 if quick else 3)
+        for mode in MODES:
+            if progress:
+                progress(f"  {mode}")
+            out["step_ns"][mode][name] = time_steps(mrm, spring, mode, n, _start(name))
+        out["edit_update_us"][name] = time_edit(mrm, spring, 7 if quick else 21)
+    soft = out["step_ns"]["aan_soft"]
+    out["summary"] = {
+        "soft_median_ns": max(v["median"] for v in soft.values()),
+        "soft_p99_ns": max(v["p99"] for v in soft.values()),
+        "maze_over_line_median": soft["maze"]["median"] / soft["line"]["median"],
+        "spring_map_ms_max": max(out["spring_map_ms"].values()),
+        "edit_update_us_max_median": max(v["median"] for v in out["edit_update_us"].values()),
+    }
+    out["mcu_typical_map_bytes"] = typical_mcu_map()
+    return out
+
+
+def typical_mcu_map() -> dict:
+    """A typical trajectory for the MCU: a 100 mm-radius circle, 0.5 mm band,
+    on a 0.25 mm map of the whole 650 x 550 mm workspace."""
+    m = maps.from_implicit(maps.circle(100.0, (325.0, 275.0)), 0.5, (0, 650, 0, 550), 0.25)
+    spring = SpringForceMap(m, ZONE_MM, shift=2)
+    return {"map_cells": [m.width, m.height], "map_tiled": m.bytes_used,
+            "byte_per_cell": m.width * m.height, "spring_shift2_tiled": spring.bytes_used,
+            "spring_res_mm": spring.res_mm}
+
+
+def main(as_json: bool, quick: bool) -> int:
+    import sys
+
+    res = run(quick, progress=None if as_json else (lambda s: print(s, file=sys.stderr)))
+    if as_json:
+        print(json.dumps(res, indent=1))
+    else:
+        s = res["summary"]
+        print(f"soft-boundary step: median {s['soft_median_ns']:.0f} ns, p99 {s['soft_p99_ns']:.0f} ns "
+              f"(paper 10000 ns); maze/line {s['maze_over_line_median']:.2f}")
+        print(f"spring map (2200x1700, 12 mm): {s['spring_map_ms_max']:.1f} ms; "
+              f"50x50 mm edit + spring update: {s['edit_update_us_max_median']:.0f} us")
+        for mode, per in res["step_ns"].items():
+            print(f"  {mode:12s} " + "  ".join(f"{k}: {v['median']:.0f}/{v['p99']:.0f} ns" for k, v in per.items()))
+    return 0
