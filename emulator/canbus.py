@@ -1,0 +1,349 @@
+"""Classic CAN in virtual time: frame timing, ID arbitration, error counters.
+
+Nodes attach to one :class:`CanBus` through :class:`CanPort` objects and
+exchange frames as ``(can_id, bytes)`` inside the process.  Each frame holds
+the bus for its bit time at the configured bitrate (``47 + 8*dlc`` bits,
+no bit stuffing), the pending frame with the lowest identifier wins
+arbitration, and receivers see the frame when its last bit has gone.
+
+Why not python-can's ``virtual`` interface for everything: it deep-copies
+every message for every receiver (measured ~8 us per frame per receiver on
+the reference machine, see docs/emulator.md), which alone would eat the HIL
+budget.  :meth:`CanBus.attach_python_can` bridges the in-process bus to a
+python-can ``virtual`` channel so that any python-can/canopen peer can join;
+the bridge costs only while it is attached.
+
+Fault hooks: :class:`FrameRule` objects installed in ``bus.rules`` can drop,
+delay or corrupt frames whose COB-ID matches; see emulator/faults.py.
+"""
+
+from __future__ import annotations
+
+from collections import deque
+from typing import Callable, Dict, List, Optional, Tuple
+
+from .clock import Clock
+from .seeding import UniformBlock
+
+__all__ = ["CanBus", "CanPort", "FrameRule", "frame_bits"]
+
+SEND_OK = 1
+SEND_FULL = 0
+SEND_ERROR = -1
+
+ERROR_FRAME_BITS = 20          # error flag + delimiter, the superposition case
+BUS_OFF_RECOVERY_BITS = 128 * 11
+
+
+def frame_bits(dlc: int) -> int:
+    """Bits a classic standard-id data frame occupies, interframe space included, without stuffing."""
+    return 47 + 8 * dlc
+
+
+class FrameRule:
+    """A fault rule applied to frames whose COB-ID ``match`` accepts.
+
+    ``action`` is ``"drop"`` (the frame never reaches the wire),
+    ``"delay"`` (held for ``delay_us`` before it enters arbitration),
+    ``"corrupt"`` (delivered with one payload bit flipped: a faulty node or
+    gateway, since a real receiver would reject a CRC error) or ``"crc"``
+    (destroyed on the wire: receivers discard it, the sender's transmit error
+    counter rises by 8 and it retransmits automatically).
+    ``probability`` < 1 makes the rule intermittent (seeded).
+    """
+
+    ACTIONS = ("drop", "delay", "corrupt", "crc")
+
+    def __init__(self, action: str, match: Callable[[int], bool], probability: float = 1.0,
+                 delay_us: int = 0, rng: Optional[UniformBlock] = None, name: str = ""):
+        if action not in self.ACTIONS:
+            raise ValueError(f"unknown frame rule action {action!r}; expected one of {self.ACTIONS}")
+        if not 0.0 <= probability <= 1.0:
+            raise ValueError(f"probability must be in [0, 1], got {probability}")
+        if action == "delay" and delay_us <= 0:
+            raise ValueError(f"delay rule needs delay_us > 0, got {delay_us}")
+        if probability < 1.0 and rng is None:
+            raise ValueError("an intermittent rule (probability < 1) needs a seeded rng")
+        self.action = action
+        self.match = match
+        self.probability = probability
+        self.delay_us = int(delay_us)
+        self.rng = rng
+        self.name = name or action
+        self.hits = 0
+
+    def fires(self, can_id: int) -> bool:
+        if not self.match(can_id):
+            return False
+        if self.probability < 1.0 and self.rng.next() >= self.probability:
+            return False
+        self.hits += 1
+        return True
+
+
+class CanPort:
+    """One node's connection to the bus: a transmit FIFO and either handlers or a receive queue.
+
+    Callback ports (emulated devices) register ``handlers[can_id] = fn(data)``;
+    only those identifiers reach them.  Queue ports (the firmware's CAN
+    controller) receive every frame into a bounded FIFO read by :meth:`recv`.
+    """
+
+    def __init__(self, bus: "CanBus", name: str, queue: bool, rx_depth: int, tx_depth: int):
+        self.bus = bus
+        self.name = name
+        self.handlers: Dict[int, Callable[[bytes], None]] = {}
+        self.catch_all: Optional[Callable[[int, bytes], None]] = None
+        self.is_queue = queue
+        self.rx: deque = deque()
+        self.rx_depth = rx_depth
+        self.tx: deque = deque()
+        self.tx_depth = tx_depth
+        self.enabled = True          # False: neither sends nor receives (silent node)
+        self.bus_off = False
+        self.tec = 0                 # transmit error counter
+        self.rx_overflows = 0
+        self.tx_frames = 0
+        self.rx_frames = 0
+        self.deliver = self._deliver_queue if queue else self._deliver_handlers
+
+    def send(self, can_id: int, data: bytes) -> int:
+        """Queue a frame: 1 queued, 0 no space in the transmit FIFO, -1 bus-off or silent."""
+        if not self.enabled or self.bus_off:
+            return SEND_ERROR
+        if len(self.tx) >= self.tx_depth:
+            return SEND_FULL
+        if not 0 <= can_id <= 0x7FF:
+            raise ValueError(f"standard CAN id must be 0..0x7FF, got {can_id:#x}")
+        if len(data) > 8:
+            raise ValueError(f"classic CAN payload is at most 8 bytes, got {len(data)}")
+        bus = self.bus
+        if bus.rules and bus._apply_tx_rules(self, can_id, data):
+            return SEND_OK
+        self.tx.append((can_id, data))
+        if not bus._busy:
+            bus._start()
+        return SEND_OK
+
+    def recv(self) -> Optional[Tuple[int, bytes]]:
+        """Oldest received ``(can_id, data)`` or None (queue ports only)."""
+        rx = self.rx
+        return rx.popleft() if rx else None
+
+    def _deliver_queue(self, can_id: int, data: bytes) -> None:
+        if len(self.rx) >= self.rx_depth:
+            self.rx_overflows += 1
+            return
+        self.rx.append((can_id, data))
+
+    def _deliver_handlers(self, can_id: int, data: bytes) -> None:
+        h = self.handlers.get(can_id)
+        if h is not None:
+            self.rx_frames += 1
+            h(data)
+        elif self.catch_all is not None:
+            self.catch_all(can_id, data)
+
+
+class CanBus:
+    """The shared medium.  One frame on the wire at a time; lowest pending id wins."""
+
+    def __init__(self, clock: Clock, bitrate: int = 1_000_000):
+        if bitrate <= 0:
+            raise ValueError(f"bitrate must be > 0, got {bitrate}")
+        self.clock = clock
+        self.bitrate = bitrate
+        self._bit_us = 1e6 / bitrate
+        self._frame_us = [int(round(frame_bits(n) * self._bit_us)) for n in range(9)]
+        self.ports: List[CanPort] = []
+        self._others: Dict[CanPort, List[CanPort]] = {}
+        self._busy = False
+        self._current: Optional[Tuple[int, bytes, CanPort]] = None
+        self.rules: List[FrameRule] = []
+        self.monitors: List[Callable[[int, int, bytes, str], None]] = []
+        self.frames = 0
+        self.busy_us = 0
+        self.error_frames = 0
+        self._bridge = None
+
+    # -- topology -----------------------------------------------------------
+    def port(self, name: str, queue: bool = False, rx_depth: int = 256, tx_depth: int = 64) -> CanPort:
+        p = CanPort(self, name, queue, rx_depth, tx_depth)
+        self.ports.append(p)
+        self._others = {a: [b for b in self.ports if b is not a] for a in self.ports}
+        return p
+
+    def add_monitor(self, fn: Callable[[int, int, bytes, str], None]) -> None:
+        """``fn(t_us, can_id, data, sender_name)`` for every frame that completes on the wire."""
+        self.monitors.append(fn)
+
+    @property
+    def load(self) -> float:
+        """Fraction of elapsed virtual time the wire was busy."""
+        now = self.clock.now_us
+        return self.busy_us / now if now else 0.0
+
+    # -- arbitration and timing ----------------------------------------------
+    def _pick(self) -> Optional[Tuple[int, bytes, CanPort]]:
+        best = None
+        best_id = 0x800
+        for p in self.ports:
+            tx = p.tx
+            if tx and p.enabled and not p.bus_off:
+                cid = tx[0][0]
+                if cid < best_id:
+                    best_id = cid
+                    best = p
+        if best is None:
+            return None
+        cid, data = best.tx.popleft()
+        return cid, data, best
+
+    def _start(self) -> None:
+        nxt = self._pick()
+        if nxt is None:
+            return
+        self._busy = True
+        self._current = nxt
+        self.clock.call_at(self.clock._now + self._frame_us[len(nxt[1])], self._on_complete)
+
+    def _on_complete(self) -> None:
+        clock = self.clock
+        frame_us = self._frame_us
+        while True:
+            cid, data, sender = self._current
+            self.busy_us += frame_us[len(data)]
+            if self.rules:
+                data = self._apply_wire_rules(sender, cid, data)
+            if data is not None:
+                self.frames += 1
+                sender.tx_frames += 1
+                if sender.tec:
+                    sender.tec -= 1
+                for m in self.monitors:
+                    m(clock._now, cid, data, sender.name)
+                for p in self._others[sender]:
+                    if p.enabled:
+                        p.deliver(cid, data)
+            nxt = self._pick()
+            if nxt is None:
+                self._busy = False
+                self._current = None
+                return
+            self._current = nxt
+            t_done = clock._now + frame_us[len(nxt[1])]
+            if not clock.advance_inline(t_done):
+                clock.call_at(t_done, self._on_complete)
+                return
+
+    # -- fault rules --------------------------------------------------------
+    def _apply_tx_rules(self, port: CanPort, can_id: int, data: bytes) -> bool:
+        """Rules acting before arbitration.  True if the frame was consumed."""
+        for r in self.rules:
+            if r.action == "drop" and r.fires(can_id):
+                return True
+            if r.action == "delay" and r.fires(can_id):
+                self.clock.call_later(r.delay_us, self._release_delayed, port, can_id, data)
+                return True
+        return False
+
+    def _release_delayed(self, port: CanPort, can_id: int, data: bytes) -> None:
+        if not port.enabled or port.bus_off:
+            return
+        port.tx.append((can_id, data))
+        if not self._busy:
+            self._start()
+
+    def _apply_wire_rules(self, sender: CanPort, cid: int, data: bytes) -> Optional[bytes]:
+        """Rules acting on the wire: the payload to deliver, or None if the frame was destroyed."""
+        for r in self.rules:
+            if r.action == "crc" and r.fires(cid):
+                self.error_frames += 1
+                self.busy_us += int(round(ERROR_FRAME_BITS * self._bit_us))
+                sender.tec += 8
+                if sender.tec >= 256:
+                    self._go_bus_off(sender)
+                else:
+                    sender.tx.appendleft((cid, data))   # automatic retransmission
+                return None
+            if r.action == "corrupt" and data and r.fires(cid):
+                bit = int(r.rng.next() * len(data) * 8) if r.rng is not None else 0
+                b = bytearray(data)
+                b[bit >> 3] ^= 1 << (bit & 7)
+                return bytes(b)
+        return data
+
+    def _go_bus_off(self, port: CanPort) -> None:
+        port.bus_off = True
+        port.tx.clear()
+        recovery_us = int(round(BUS_OFF_RECOVERY_BITS * self._bit_us))
+        self.clock.call_later(recovery_us, self._recover, port)
+
+    def _recover(self, port: CanPort) -> None:
+        port.bus_off = False
+        port.tec = 0
+        self.kick()
+
+    def kick(self) -> None:
+        """Start arbitration if frames wait while the wire is idle (after a port comes back)."""
+        if not self._busy:
+            self._start()
+
+    # -- python-can bridge -----------------------------------------------------
+    def attach_python_can(self, channel: str, poll_us: int = 250) -> "PythonCanBridge":
+        """Mirror this bus onto python-can ``virtual`` channel ``channel`` (both directions)."""
+        if self._bridge is not None:
+            raise RuntimeError("a python-can bridge is already attached")
+        self._bridge = PythonCanBridge(self, channel, poll_us)
+        return self._bridge
+
+    def detach_python_can(self) -> None:
+        if self._bridge is not None:
+            self._bridge.close()
+            self._bridge = None
+
+
+class PythonCanBridge:
+    """Forwards frames between the in-process bus and a python-can ``virtual`` channel.
+
+    Outbound frames are sent on a python-can VirtualBus as they complete on
+    the emulated wire; inbound frames are polled every ``poll_us`` of virtual
+    time and enter arbitration like any other node's.  Thread-safe with
+    respect to peers running their own Notifier threads (python-can's queues
+    carry the frames across).
+    """
+
+    def __init__(self, bus: CanBus, channel: str, poll_us: int):
+        import can  # imported here: the fast path never needs python-can
+
+        self._can = can
+        self.bus = bus
+        self.channel = channel
+        self.vbus = can.Bus(interface="virtual", channel=channel, receive_own_messages=False)
+        self.port = bus.port(f"python-can:{channel}", queue=False, tx_depth=1024)
+        self.port.catch_all = self._out
+        self.connected = True
+        self.dropped_remote = 0
+        self._poll = bus.clock.call_every(poll_us, self._poll_in)
+
+    def _out(self, can_id: int, data: bytes) -> None:
+        if self.connected:
+            self.vbus.send(self._can.Message(arbitration_id=can_id, data=data, is_extended_id=False))
+
+    def _poll_in(self) -> None:
+        vbus = self.vbus
+        while True:
+            msg = vbus.recv(0)
+            if msg is None:
+                return
+            if not self.connected:
+                continue
+            if msg.is_remote_frame or msg.is_extended_id or msg.is_error_frame:
+                self.dropped_remote += 1
+                continue
+            self.port.send(msg.arbitration_id, bytes(msg.data))
+
+    def close(self) -> None:
+        self._poll.cancel()
+        self.port.enabled = False
+        self.vbus.shutdown()
