@@ -1,0 +1,807 @@
+/* gard_fw.c - the device object and its tick (gard_fw.h). */
+#include "gard_fw.h"
+
+#include <string.h>
+
+#define BIT(f) GARD_FW_FAULT_BIT(f)
+
+/* Faults after which the drives must be configured again (a drive that
+ * lost communication may have rebooted and lost its PDO mapping). */
+#define RECONFIGURE_FAULTS                                                                   \
+    (BIT(GARD_FW_FAULT_DRIVE_COMM) | BIT(GARD_FW_FAULT_DRIVE_CONFIG) |                       \
+     BIT(GARD_FW_FAULT_CAN_BUS_OFF))
+/* Faults after which the position reference is not trusted: home again. */
+#define REHOME_FAULTS                                                                        \
+    (RECONFIGURE_FAULTS | BIT(GARD_FW_FAULT_SOFT_LIMIT) | BIT(GARD_FW_FAULT_LIMIT_SWITCH) |  \
+     BIT(GARD_FW_FAULT_HOMING))
+
+gard_fw_status_t gard_fw_config_default(gard_fw_config_t *cfg)
+{
+    uint8_t i;
+    if (cfg == NULL) {
+        return GARD_FW_EINVAL;
+    }
+    memset(cfg, 0, sizeof(*cfg));
+    cfg->tick_period_us = 1000u;
+    cfg->axis[0].travel_mm = 650.0f;
+    cfg->axis[1].travel_mm = 550.0f;
+    for (i = 0u; i < GARD_FW_AXES; i++) {
+        cfg->axis[i].counts_per_mm = 2000.0f;
+        cfg->axis[i].direction = 1.0f;
+        (void)gard_fw_homing_config_default(&cfg->homing[i], cfg->axis[i].travel_mm);
+    }
+    (void)gard_fw_ads1232_config_default(&cfg->adc);
+    cfg->force_estimator = GARD_FW_FORCE_HOLD;
+    (void)gard_fw_cia402_config_default(&cfg->can);
+    (void)gard_fw_safety_config_default(&cfg->safety);
+    cfg->limit_debounce_us = 5000u;
+    cfg->relay_settle_us = 20000u;
+    cfg->enable_timeout_us = 1000000u;
+    cfg->reset_timeout_us = 500000u;
+    cfg->jog_timeout_us = 250000u;
+    cfg->jog_limit_mm_s = 50.0f;
+    cfg->auto_home = false;
+    cfg->rx_budget = 32u;
+    return GARD_FW_OK;
+}
+
+static gard_fw_status_t init_parts(gard_fw_t *fw, const gard_hal_t *hal,
+                                   const gard_fw_config_t *cfg, uint64_t now_us)
+{
+    gard_fw_safety_config_t scfg = cfg->safety;
+    uint8_t i;
+    scfg.tick_period_us = cfg->tick_period_us;
+    if (cfg->tick_period_us < 100u || cfg->relay_settle_us == 0u ||
+        cfg->enable_timeout_us == 0u || cfg->reset_timeout_us == 0u || cfg->rx_budget == 0u ||
+        (cfg->force_estimator != GARD_FW_FORCE_HOLD &&
+         cfg->force_estimator != GARD_FW_FORCE_EXTRAPOLATE)) {
+        return GARD_FW_EINVAL;
+    }
+    for (i = 0u; i < GARD_FW_AXES; i++) {
+        const gard_fw_axis_config_t *a = &cfg->axis[i];
+        if (!gard_fw_finite(a->counts_per_mm) || a->counts_per_mm <= 0.0f ||
+            (a->direction != 1.0f && a->direction != -1.0f) || !gard_fw_finite(a->travel_mm) ||
+            a->travel_mm <= 0.0f || gard_fw_homing_init(&fw->homing[i], &cfg->homing[i]) != GARD_FW_OK ||
+            gard_fw_debounce_init(&fw->limit[i], cfg->limit_debounce_us, 0u, now_us) != GARD_FW_OK) {
+            return GARD_FW_EINVAL;
+        }
+        /* pull-off must end inside the workspace, or READY would trip at once */
+        if (cfg->homing[i].pulloff_pos_mm < scfg.soft_min_mm[i] ||
+            cfg->homing[i].pulloff_pos_mm > scfg.soft_max_mm[i]) {
+            return GARD_FW_EINVAL;
+        }
+    }
+    if (gard_fw_safety_init(&fw->safety, &scfg) != GARD_FW_OK ||
+        gard_fw_cia402_init(&fw->can, &cfg->can) != GARD_FW_OK ||
+        gard_fw_motion_init(&fw->motion, cfg->jog_limit_mm_s) != GARD_FW_OK ||
+        gard_fw_ads1232_init(&fw->adc, hal, &cfg->adc) != GARD_FW_OK) {
+        return GARD_FW_EINVAL;
+    }
+    return GARD_FW_OK;
+}
+
+gard_fw_status_t gard_fw_init(gard_fw_t *fw, const gard_hal_t *hal, const gard_fw_config_t *cfg)
+{
+    uint64_t now;
+    if (fw == NULL || cfg == NULL || gard_hal_check(hal) != GARD_FW_OK) {
+        return GARD_FW_EINVAL;
+    }
+    memset(fw, 0, sizeof(*fw));
+    hal->gpio_write(hal->ctx, GARD_HAL_PIN_DRIVE_ENABLE, 0u);
+    now = hal->now_us(hal->ctx);
+    if (init_parts(fw, hal, cfg, now) != GARD_FW_OK) {
+        memset(fw, 0, sizeof(*fw));
+        return GARD_FW_EINVAL;
+    }
+    fw->hal = hal;
+    fw->cfg = *cfg;
+    fw->cfg.safety.tick_period_us = cfg->tick_period_us;
+    fw->state = GARD_FW_STATE_BOOT;
+    fw->state_us = now;
+    fw->need_reconfigure = true;
+    fw->last_reset = GARD_FW_OK;
+    return GARD_FW_OK;
+}
+
+/* --------------------------------------------------------------------- */
+
+static void go(gard_fw_t *fw, gard_fw_state_t state, uint64_t now_us)
+{
+    fw->state = state;
+    fw->state_us = now_us;
+}
+
+static void set_drive_enable(gard_fw_t *fw, bool on)
+{
+    fw->drive_enable = on;
+    fw->hal->gpio_write(fw->hal->ctx, GARD_HAL_PIN_DRIVE_ENABLE, on ? 1u : 0u);
+}
+
+static void enter_stop(gard_fw_t *fw, uint64_t now_us)
+{
+    uint8_t i;
+    if (fw->state == GARD_FW_STATE_PROTECTIVE_STOP) {
+        return;
+    }
+    go(fw, GARD_FW_STATE_PROTECTIVE_STOP, now_us);
+    (void)gard_fw_motion_stop(&fw->motion);
+    for (i = 0u; i < GARD_FW_AXES; i++) {
+        gard_fw_homing_phase_t p = fw->homing[i].phase;
+        if (p != GARD_FW_HOMING_DONE && p != GARD_FW_HOMING_IDLE) {
+            (void)gard_fw_homing_abort(&fw->homing[i]);
+        }
+        fw->target_mm_s[i] = 0.0f;
+    }
+    fw->home_requested = false;
+    fw->reset_pending = false;
+    set_drive_enable(fw, false); /* the independent channel, at once */
+}
+
+static void raise_fault(gard_fw_t *fw, gard_fw_fault_t fault, uint64_t now_us)
+{
+    (void)gard_fw_safety_latch(&fw->safety, fault, now_us);
+    enter_stop(fw, now_us);
+}
+
+static void send_frame(gard_fw_t *fw, const gard_hal_can_frame_t *f)
+{
+    int32_t r = fw->hal->can_send(fw->hal->ctx, f);
+    if (r < 0) {
+        fw->tx_errors++;
+        fw->tx_failed_this_tick = true;
+    } else if (r == 0) {
+        fw->tx_dropped++;
+        fw->tx_failed_this_tick = true;
+    }
+}
+
+static void receive(gard_fw_t *fw, uint64_t now_us)
+{
+    uint8_t i;
+    for (i = 0u; i < fw->cfg.rx_budget; i++) {
+        gard_hal_can_frame_t f;
+        gard_hal_can_frame_t reply;
+        uint8_t reply_len = 0u;
+        int32_t r = fw->hal->can_receive(fw->hal->ctx, &f);
+        if (r == 0) {
+            break;
+        }
+        if (r < 0) {
+            fw->rx_errors++;
+            break;
+        }
+        (void)gard_fw_cia402_on_frame(&fw->can, &f, now_us, &reply, &reply_len);
+        if (reply_len != 0u) {
+            send_frame(fw, &reply);
+        }
+    }
+}
+
+static bool drive_faulted(const gard_fw_t *fw, uint8_t i)
+{
+    gard_fw_cia402_state_t st = gard_fw_cia402_state(&fw->can, i);
+    return st == GARD_FW_CIA402_FAULT || st == GARD_FW_CIA402_FAULT_REACTION;
+}
+
+static bool drives_expected_enabled(gard_fw_state_t s)
+{
+    return s == GARD_FW_STATE_HOMING || s == GARD_FW_STATE_READY || s == GARD_FW_STATE_RUNNING;
+}
+
+static bool both_homed(const gard_fw_t *fw)
+{
+    return fw->homing[0].homed && fw->homing[1].homed;
+}
+
+static void measure(gard_fw_t *fw, uint64_t now_us)
+{
+    float dt = (float)fw->cfg.tick_period_us * 1.0e-6f;
+    uint8_t i;
+    for (i = 0u; i < GARD_FW_AXES; i++) {
+        const gard_fw_axis_config_t *a = &fw->cfg.axis[i];
+        const gard_fw_cia402_drive_t *d = &fw->can.drive[i];
+        int32_t r;
+        fw->raw_mm[i] = a->direction * (float)d->position / a->counts_per_mm;
+        fw->pos_mm[i] = fw->homing[i].homed ? fw->raw_mm[i] - fw->homing[i].zero_raw_mm
+                                            : fw->raw_mm[i];
+        fw->vel_mm_s[i] = a->direction * (float)d->velocity / a->counts_per_mm;
+        /* encoder velocity over the TPDOs received since the last tick; a
+         * TPDO that came late counts as two periods, not as a speed jump */
+        if (d->tpdo1_seen) {
+            if (fw->enc_valid[i] && d->tpdo1_count != fw->enc_count[i]) {
+                uint32_t n = d->tpdo1_count - fw->enc_count[i];
+                fw->enc_vel_mm_s[i] = a->direction * (float)(d->position - fw->enc_pos[i]) /
+                                      a->counts_per_mm / ((float)n * dt);
+            }
+            fw->enc_valid[i] = true;
+            fw->enc_count[i] = d->tpdo1_count;
+            fw->enc_pos[i] = d->position;
+        }
+        r = gard_fw_debounce_update(&fw->limit[i],
+                                    fw->hal->gpio_read(fw->hal->ctx, (uint8_t)(GARD_HAL_PIN_LIMIT_X + i)),
+                                    now_us);
+        fw->limit_raw[i] = fw->limit[i].raw != 0u;
+        fw->limit_on[i] = r == 1;
+    }
+    for (i = 0u; i < GARD_FW_FORCE_AXES; i++) {
+        gard_fw_force_sample_t s;
+        if (gard_fw_ads1232_sample(&fw->adc, i, now_us, fw->cfg.force_estimator, &s) ==
+            GARD_FW_OK) {
+            fw->force[i] = s;
+            fw->force_n[i] = s.force_n;
+        } else {
+            memset(&fw->force[i], 0, sizeof(fw->force[i]));
+            fw->force[i].age_us = UINT32_MAX;
+            fw->force_n[i] = 0.0f;
+        }
+    }
+}
+
+static void supervise(gard_fw_t *fw, uint64_t now_us)
+{
+    gard_fw_safety_input_t in;
+    gard_fw_ads1232_phase_t adc_phase = gard_fw_ads1232_phase(&fw->adc);
+    uint32_t added = 0u;
+    uint8_t i;
+    memset(&in, 0, sizeof(in));
+    in.now_us = now_us;
+    in.motion_checks = drives_expected_enabled(fw->state);
+    in.homed = both_homed(fw) && (fw->state == GARD_FW_STATE_READY ||
+                                  fw->state == GARD_FW_STATE_RUNNING);
+    in.force_checks = (adc_phase == GARD_FW_ADS1232_READY || adc_phase == GARD_FW_ADS1232_TARE) &&
+                      fw->state != GARD_FW_STATE_BOOT && fw->state != GARD_FW_STATE_CALIBRATING;
+    in.drive_checks = fw->can.phase == GARD_FW_CIA402_PHASE_OPERATIONAL;
+    for (i = 0u; i < GARD_FW_AXES; i++) {
+        gard_fw_cia402_state_t st = gard_fw_cia402_state(&fw->can, i);
+        in.pos_mm[i] = fw->pos_mm[i];
+        in.enc_vel_mm_s[i] = fw->enc_vel_mm_s[i];
+        in.drive_vel_mm_s[i] = fw->vel_mm_s[i];
+        in.cmd_vel_mm_s[i] = fw->target_mm_s[i];
+        in.limit_switch[i] = fw->limit_on[i];
+        in.drive_fault_state[i] = drive_faulted(fw, i);
+        in.drive_fault[i] = in.drive_fault_state[i] || fw->can.drive[i].emcy_active;
+        in.drive_disabled[i] = drives_expected_enabled(fw->state) &&
+                               st != GARD_FW_CIA402_OPERATION_ENABLED;
+        in.drive_comm_ok[i] = gard_fw_cia402_comm_ok(&fw->can, i, now_us);
+        in.drive_alive[i] = gard_fw_cia402_heartbeat_alive(&fw->can, i, now_us);
+    }
+    for (i = 0u; i < GARD_FW_FORCE_AXES; i++) {
+        in.force_n[i] = fw->force_n[i];
+        in.force_age_us[i] = fw->force[i].age_us;
+        in.force_saturated[i] = fw->force[i].saturated;
+        in.force_error[i] = fw->adc.powered && fw->adc.ch[i].error != GARD_FW_ADS1232_ERR_NONE;
+    }
+    in.can_tx_fail_ticks = fw->tx_fail_ticks;
+    in.can_bus_off = fw->hal->can_status != NULL &&
+                     (fw->hal->can_status(fw->hal->ctx) & GARD_HAL_CAN_BUS_OFF) != 0u;
+    in.tick_gap_us = fw->tick_gap_us;
+    in.tick_duration_us = fw->last_duration_us;
+    if (gard_fw_safety_update(&fw->safety, &in, &added) != GARD_FW_OK) {
+        /* a non-finite measurement: nothing downstream can be trusted */
+        raise_fault(fw, GARD_FW_FAULT_MOTION, now_us);
+        return;
+    }
+    if (added != 0u) {
+        enter_stop(fw, now_us);
+    }
+}
+
+static void start_configuring(gard_fw_t *fw, uint64_t now_us)
+{
+    if (fw->need_reconfigure || fw->can.phase != GARD_FW_CIA402_PHASE_OPERATIONAL) {
+        (void)gard_fw_cia402_configure(&fw->can, now_us);
+        fw->need_reconfigure = false;
+    }
+    fw->config_phase = GARD_FW_CONFIG_MASTER;
+    fw->config_phase_us = now_us;
+    go(fw, GARD_FW_STATE_CONFIGURING, now_us);
+}
+
+static void refuse_reset(gard_fw_t *fw)
+{
+    fw->reset_pending = false;
+    fw->last_reset = GARD_FW_ESTATE;
+    fw->reset_refused = fw->safety.persisting;
+    fw->drive_enable = false;
+}
+
+static void finish_reset(gard_fw_t *fw, uint32_t latched, uint64_t now_us)
+{
+    gard_fw_ads1232_phase_t adc_phase = gard_fw_ads1232_phase(&fw->adc);
+    bool recal = (latched & BIT(GARD_FW_FAULT_FORCE_SENSOR)) != 0u ||
+                 (adc_phase != GARD_FW_ADS1232_READY && adc_phase != GARD_FW_ADS1232_TARE);
+    bool reconf = (latched & RECONFIGURE_FAULTS) != 0u ||
+                  fw->can.phase != GARD_FW_CIA402_PHASE_OPERATIONAL;
+    uint8_t i;
+    if (reconf || (latched & REHOME_FAULTS) != 0u) {
+        for (i = 0u; i < GARD_FW_AXES; i++) {
+            (void)gard_fw_homing_abort(&fw->homing[i]);
+        }
+    }
+    fw->need_reconfigure = fw->need_reconfigure || reconf;
+    fw->reset_pending = false;
+    fw->last_reset = GARD_FW_OK;
+    fw->reset_refused = 0u;
+    fw->drive_enable = false; /* CONFIGURING closes it again when the drives are up */
+    for (i = 0u; i < GARD_FW_AXES; i++) {
+        fw->target_mm_s[i] = 0.0f;
+    }
+    if (recal) {
+        (void)gard_fw_ads1232_power_down(&fw->adc); /* restarted next tick */
+        go(fw, GARD_FW_STATE_CALIBRATING, now_us);
+    } else {
+        start_configuring(fw, now_us);
+    }
+}
+
+/* Step of the state machine: velocity request per axis and drive request. */
+static void step_state(gard_fw_t *fw, uint64_t now_us, float v_req[GARD_FW_AXES],
+                       gard_fw_drive_request_t *req)
+{
+    uint8_t i;
+    v_req[0] = 0.0f;
+    v_req[1] = 0.0f;
+    *req = GARD_FW_DRIVE_DISABLE;
+    fw->motion_flags = 0u;
+
+    switch (fw->state) {
+    case GARD_FW_STATE_BOOT:
+        (void)gard_fw_ads1232_start(&fw->adc, now_us);
+        go(fw, GARD_FW_STATE_CALIBRATING, now_us);
+        break;
+
+    case GARD_FW_STATE_CALIBRATING:
+        if (!fw->adc.powered) {
+            (void)gard_fw_ads1232_start(&fw->adc, now_us);
+        } else if (gard_fw_ads1232_phase(&fw->adc) == GARD_FW_ADS1232_READY) {
+            start_configuring(fw, now_us);
+        }
+        break;
+
+    case GARD_FW_STATE_CONFIGURING:
+        if (fw->can.phase == GARD_FW_CIA402_PHASE_FAILED) {
+            raise_fault(fw, GARD_FW_FAULT_DRIVE_CONFIG, now_us);
+            break;
+        }
+        if (fw->can.phase != GARD_FW_CIA402_PHASE_OPERATIONAL) {
+            break;
+        }
+        if (fw->config_phase == GARD_FW_CONFIG_MASTER) {
+            fw->config_phase = GARD_FW_CONFIG_RELAY;
+            fw->config_phase_us = now_us;
+        }
+        set_drive_enable(fw, true);
+        if (fw->config_phase == GARD_FW_CONFIG_RELAY) {
+            if (gard_fw_elapsed_us(now_us, fw->config_phase_us) < fw->cfg.relay_settle_us) {
+                break;
+            }
+            fw->config_phase = GARD_FW_CONFIG_ENABLING;
+            fw->config_phase_us = now_us;
+        }
+        *req = GARD_FW_DRIVE_ENABLE;
+        if (gard_fw_cia402_state(&fw->can, 0u) == GARD_FW_CIA402_OPERATION_ENABLED &&
+            gard_fw_cia402_state(&fw->can, 1u) == GARD_FW_CIA402_OPERATION_ENABLED) {
+            go(fw, both_homed(fw) ? GARD_FW_STATE_READY : GARD_FW_STATE_HOMING, now_us);
+        } else if (gard_fw_elapsed_us(now_us, fw->config_phase_us) > fw->cfg.enable_timeout_us) {
+            raise_fault(fw, GARD_FW_FAULT_DRIVE_CONFIG, now_us);
+        }
+        break;
+
+    case GARD_FW_STATE_HOMING: {
+        bool idle = fw->homing[0].phase == GARD_FW_HOMING_IDLE &&
+                    fw->homing[1].phase == GARD_FW_HOMING_IDLE;
+        bool done = true;
+        *req = GARD_FW_DRIVE_ENABLE;
+        if (idle && (fw->cfg.auto_home || fw->home_requested)) {
+            for (i = 0u; i < GARD_FW_AXES; i++) {
+                (void)gard_fw_homing_start(&fw->homing[i], fw->raw_mm[i], fw->limit_on[i], now_us);
+            }
+            fw->home_requested = false;
+        }
+        for (i = 0u; i < GARD_FW_AXES; i++) {
+            (void)gard_fw_homing_step(&fw->homing[i], fw->raw_mm[i], fw->limit_on[i],
+                                      fw->limit_raw[i], now_us, &v_req[i]);
+            done = done && fw->homing[i].phase == GARD_FW_HOMING_DONE;
+        }
+        if (fw->homing[0].phase == GARD_FW_HOMING_ALARM ||
+            fw->homing[1].phase == GARD_FW_HOMING_ALARM) {
+            raise_fault(fw, GARD_FW_FAULT_HOMING, now_us);
+        } else if (done) {
+            go(fw, GARD_FW_STATE_READY, now_us);
+        }
+        break;
+    }
+
+    case GARD_FW_STATE_READY:
+        *req = GARD_FW_DRIVE_ENABLE;
+        break;
+
+    case GARD_FW_STATE_RUNNING: {
+        float force_xy[GARD_FW_AXES];
+        float dt = (float)fw->cfg.tick_period_us * 1.0e-6f;
+        *req = GARD_FW_DRIVE_ENABLE;
+        if (fw->cfg.jog_timeout_us != 0u && fw->motion.source == GARD_FW_MOTION_JOG &&
+            gard_fw_elapsed_us(now_us, fw->jog_us) > fw->cfg.jog_timeout_us) {
+            raise_fault(fw, GARD_FW_FAULT_HOST_LINK, now_us);
+            break;
+        }
+        force_xy[0] = fw->force_n[0];
+        force_xy[1] = fw->force_n[1];
+        if (gard_fw_motion_step(&fw->motion, fw->pos_mm, fw->vel_mm_s, force_xy, dt, v_req,
+                                &fw->motion_flags) != GARD_FW_OK) {
+            v_req[0] = 0.0f;
+            v_req[1] = 0.0f;
+            raise_fault(fw, GARD_FW_FAULT_MOTION, now_us);
+        }
+        break;
+    }
+
+    case GARD_FW_STATE_PROTECTIVE_STOP:
+        if (!fw->reset_pending) {
+            break;
+        }
+        /* Drive fault reset: the power stage is closed first (a drive that
+         * faulted on losing its DC bus cannot clear otherwise), the drives
+         * stay disabled, then one fault-reset edge, then wait for them to
+         * leave FAULT. */
+        if (!fw->reset_edge_sent) {
+            if (gard_fw_elapsed_us(now_us, fw->reset_us) >= fw->cfg.relay_settle_us) {
+                for (i = 0u; i < GARD_FW_AXES; i++) {
+                    if (drive_faulted(fw, i)) {
+                        (void)gard_fw_cia402_fault_reset(&fw->can, i);
+                    }
+                }
+                fw->reset_edge_sent = true;
+            }
+        } else if (!drive_faulted(fw, 0u) && !drive_faulted(fw, 1u)) {
+            uint32_t latched = fw->safety.latched;
+            if (gard_fw_safety_reset(&fw->safety, 0u) == GARD_FW_OK) {
+                finish_reset(fw, latched, now_us);
+            } else {
+                refuse_reset(fw);
+            }
+            break;
+        }
+        if (now_us >= fw->reset_deadline_us) {
+            refuse_reset(fw);
+        }
+        break;
+
+    default:
+        break;
+    }
+    /* a fault raised above leaves us in PROTECTIVE_STOP: nothing moves */
+    if (fw->state == GARD_FW_STATE_PROTECTIVE_STOP) {
+        v_req[0] = 0.0f;
+        v_req[1] = 0.0f;
+        *req = GARD_FW_DRIVE_QUICK_STOP;
+    }
+}
+
+static int32_t to_counts(const gard_fw_axis_config_t *a, float v_mm_s)
+{
+    float c = v_mm_s * a->counts_per_mm * a->direction;
+    return (int32_t)((c >= 0.0f) ? c + 0.5f : c - 0.5f);
+}
+
+static void record(gard_fw_t *fw, uint64_t now_us)
+{
+    gard_fw_telemetry_t *t = &fw->telemetry;
+    uint8_t i;
+    t->tick = fw->tick_count;
+    t->time_us = now_us;
+    t->state = (uint8_t)fw->state;
+    t->first_fault = (uint8_t)fw->safety.first;
+    t->faults = fw->safety.latched;
+    t->motion_flags = fw->motion_flags;
+    t->force_age_us = 0u;
+    for (i = 0u; i < GARD_FW_AXES; i++) {
+        t->homing_phase[i] = (uint8_t)fw->homing[i].phase;
+        t->drive_state[i] = (uint8_t)gard_fw_cia402_state(&fw->can, i);
+        t->pos_mm[i] = fw->pos_mm[i];
+        t->vel_mm_s[i] = fw->vel_mm_s[i];
+        t->target_mm_s[i] = fw->target_mm_s[i];
+        t->statusword[i] = fw->can.drive[i].statusword;
+        t->controlword[i] = fw->can.drive[i].controlword;
+    }
+    for (i = 0u; i < GARD_FW_FORCE_AXES; i++) {
+        t->force_n[i] = fw->force_n[i];
+        if (fw->force[i].age_us > t->force_age_us) {
+            t->force_age_us = fw->force[i].age_us;
+        }
+    }
+    t->tick_gap_us = fw->tick_gap_us;
+    t->tick_duration_us = fw->last_duration_us;
+    if (fw->ring != NULL && fw->ring_cap != 0u) {
+        fw->ring[fw->ring_head] = *t;
+        fw->ring_head = (fw->ring_head + 1u) % fw->ring_cap;
+        if (fw->ring_count < fw->ring_cap) {
+            fw->ring_count++;
+        }
+    }
+}
+
+gard_fw_status_t gard_fw_tick(gard_fw_t *fw)
+{
+    const gard_hal_t *h;
+    gard_hal_can_frame_t frames[GARD_FW_CIA402_MAX_FRAMES];
+    float v_req[GARD_FW_AXES];
+    gard_fw_drive_request_t req;
+    uint64_t now;
+    uint32_t reentries;
+    int32_t n, k;
+    uint8_t i;
+    if (fw == NULL || fw->hal == NULL) {
+        return GARD_FW_EINVAL;
+    }
+    if (fw->in_tick) {
+        fw->reentries++;
+        return GARD_FW_ESTATE;
+    }
+    fw->in_tick = true;
+    reentries = fw->reentries;
+    h = fw->hal;
+    now = h->now_us(h->ctx);
+    fw->tick_gap_us = (fw->tick_count == 0u) ? 0u : gard_fw_elapsed_us(now, fw->last_tick_us);
+    fw->last_tick_us = now;
+    fw->tx_failed_this_tick = false;
+
+    /* 1-2. inputs */
+    receive(fw, now);
+    (void)gard_fw_ads1232_poll(&fw->adc, now);
+    measure(fw, now);
+
+    /* 3. safety */
+    supervise(fw, now);
+
+    /* 4. state machine and motion source */
+    step_state(fw, now, v_req, &req);
+
+    /* 5. limit/clamp */
+    for (i = 0u; i < GARD_FW_AXES; i++) {
+        float v = 0.0f;
+        if (req == GARD_FW_DRIVE_ENABLE && gard_fw_cia402_state(&fw->can, i) ==
+                                               GARD_FW_CIA402_OPERATION_ENABLED) {
+            float dt = (float)fw->cfg.tick_period_us * 1.0e-6f;
+            bool homed = both_homed(fw) && fw->state != GARD_FW_STATE_HOMING;
+            if (gard_fw_safety_clamp(&fw->safety, i, v_req[i], fw->target_mm_s[i], fw->pos_mm[i],
+                                     homed, dt, &v) != GARD_FW_OK) {
+                v = 0.0f;
+                raise_fault(fw, GARD_FW_FAULT_MOTION, now);
+                req = GARD_FW_DRIVE_QUICK_STOP;
+            }
+        }
+        fw->target_mm_s[i] = v;
+    }
+    if (req != GARD_FW_DRIVE_ENABLE) {
+        fw->target_mm_s[0] = 0.0f;
+        fw->target_mm_s[1] = 0.0f;
+    }
+
+    /* 6. outputs: RPDO + SYNC + heartbeat, power stage */
+    for (i = 0u; i < GARD_FW_AXES; i++) {
+        (void)gard_fw_cia402_command(&fw->can, i, req, to_counts(&fw->cfg.axis[i], fw->target_mm_s[i]));
+    }
+    n = gard_fw_cia402_process(&fw->can, now, frames, GARD_FW_CIA402_MAX_FRAMES);
+    for (k = 0; k < n; k++) {
+        send_frame(fw, &frames[k]);
+    }
+    fw->tx_fail_ticks = fw->tx_failed_this_tick ? fw->tx_fail_ticks + 1u : 0u;
+    set_drive_enable(fw, fw->drive_enable);
+
+    /* 7. telemetry, timing, watchdog */
+    record(fw, now);
+    fw->last_duration_us = gard_fw_elapsed_us(h->now_us(h->ctx), now);
+    if (fw->reentries != reentries) {
+        raise_fault(fw, GARD_FW_FAULT_TICK_OVERRUN, now);
+    }
+    fw->tick_count++;
+    h->watchdog_kick(h->ctx);
+    fw->in_tick = false;
+    return GARD_FW_OK;
+}
+
+gard_fw_status_t gard_fw_poll(gard_fw_t *fw)
+{
+    uint64_t now;
+    if (fw == NULL || fw->hal == NULL) {
+        return GARD_FW_EINVAL;
+    }
+    if (fw->in_tick) {
+        return GARD_FW_ESTATE;
+    }
+    now = fw->hal->now_us(fw->hal->ctx);
+    receive(fw, now);
+    (void)gard_fw_ads1232_poll(&fw->adc, now);
+    return GARD_FW_OK;
+}
+
+/* --------------------------------------------------------------------- */
+
+gard_fw_status_t gard_fw_home(gard_fw_t *fw)
+{
+    uint8_t i;
+    if (fw == NULL || fw->hal == NULL) {
+        return GARD_FW_EINVAL;
+    }
+    if (fw->state == GARD_FW_STATE_HOMING) {
+        if (fw->homing[0].phase != GARD_FW_HOMING_IDLE || fw->homing[1].phase != GARD_FW_HOMING_IDLE) {
+            return GARD_FW_ESTATE; /* already running */
+        }
+    } else if (fw->state == GARD_FW_STATE_READY) {
+        for (i = 0u; i < GARD_FW_AXES; i++) {
+            (void)gard_fw_homing_abort(&fw->homing[i]);
+        }
+        go(fw, GARD_FW_STATE_HOMING, fw->hal->now_us(fw->hal->ctx));
+    } else {
+        return GARD_FW_ESTATE;
+    }
+    fw->home_requested = true;
+    return GARD_FW_OK;
+}
+
+gard_fw_status_t gard_fw_jog(gard_fw_t *fw, float vx_mm_s, float vy_mm_s)
+{
+    if (fw == NULL || fw->hal == NULL || !gard_fw_finite(vx_mm_s) || !gard_fw_finite(vy_mm_s)) {
+        return GARD_FW_EINVAL;
+    }
+    if ((fw->state != GARD_FW_STATE_READY && fw->state != GARD_FW_STATE_RUNNING) ||
+        !both_homed(fw)) {
+        return GARD_FW_ESTATE;
+    }
+    (void)gard_fw_motion_set_jog(&fw->motion, vx_mm_s, vy_mm_s);
+    fw->jog_us = fw->hal->now_us(fw->hal->ctx);
+    if (fw->state == GARD_FW_STATE_READY) {
+        go(fw, GARD_FW_STATE_RUNNING, fw->jog_us);
+    }
+    return GARD_FW_OK;
+}
+
+gard_fw_status_t gard_fw_halt(gard_fw_t *fw)
+{
+    if (fw == NULL || fw->hal == NULL) {
+        return GARD_FW_EINVAL;
+    }
+    if (fw->state == GARD_FW_STATE_READY) {
+        return GARD_FW_OK;
+    }
+    if (fw->state != GARD_FW_STATE_RUNNING) {
+        return GARD_FW_ESTATE;
+    }
+    (void)gard_fw_motion_stop(&fw->motion);
+    go(fw, GARD_FW_STATE_READY, fw->hal->now_us(fw->hal->ctx));
+    return GARD_FW_OK;
+}
+
+gard_fw_status_t gard_fw_tare(gard_fw_t *fw)
+{
+    if (fw == NULL || fw->hal == NULL) {
+        return GARD_FW_EINVAL;
+    }
+    if (fw->state != GARD_FW_STATE_READY) {
+        return GARD_FW_ESTATE;
+    }
+    return gard_fw_ads1232_tare(&fw->adc);
+}
+
+gard_fw_status_t gard_fw_estop(gard_fw_t *fw)
+{
+    if (fw == NULL || fw->hal == NULL) {
+        return GARD_FW_EINVAL;
+    }
+    raise_fault(fw, GARD_FW_FAULT_EXTERNAL, fw->hal->now_us(fw->hal->ctx));
+    return GARD_FW_OK;
+}
+
+gard_fw_status_t gard_fw_reset_fault(gard_fw_t *fw)
+{
+    uint64_t now;
+    bool drive_reset = false;
+    uint8_t i;
+    if (fw == NULL || fw->hal == NULL) {
+        return GARD_FW_EINVAL;
+    }
+    if (fw->state != GARD_FW_STATE_PROTECTIVE_STOP) {
+        return GARD_FW_ESTATE;
+    }
+    if (fw->reset_pending) {
+        return GARD_FW_OK;
+    }
+    if ((fw->safety.persisting & ~BIT(GARD_FW_FAULT_DRIVE_FAULT)) != 0u) {
+        fw->last_reset = GARD_FW_ESTATE;
+        fw->reset_refused = fw->safety.persisting;
+        return GARD_FW_ESTATE;
+    }
+    now = fw->hal->now_us(fw->hal->ctx);
+    for (i = 0u; i < GARD_FW_AXES; i++) {
+        if (fw->can.drive[i].emcy_active) {
+            (void)gard_fw_cia402_fault_reset(&fw->can, i); /* clears the EMCY latch */
+        }
+        drive_reset = drive_reset || drive_faulted(fw, i);
+    }
+    if (drive_reset) {
+        fw->reset_pending = true;
+        fw->reset_edge_sent = false;
+        fw->reset_us = now;
+        fw->reset_deadline_us = now + fw->cfg.relay_settle_us + fw->cfg.reset_timeout_us;
+        set_drive_enable(fw, true); /* drives stay disabled: quick stop / disable voltage */
+        return GARD_FW_OK;
+    }
+    {
+        uint32_t latched = fw->safety.latched;
+        if (gard_fw_safety_reset(&fw->safety, 0u) != GARD_FW_OK) {
+            fw->last_reset = GARD_FW_ESTATE;
+            fw->reset_refused = fw->safety.persisting;
+            return GARD_FW_ESTATE;
+        }
+        finish_reset(fw, latched, now);
+    }
+    return GARD_FW_OK;
+}
+
+gard_fw_state_t gard_fw_state(const gard_fw_t *fw)
+{
+    return (fw == NULL) ? GARD_FW_STATE_BOOT : fw->state;
+}
+
+gard_fw_status_t gard_fw_faults(const gard_fw_t *fw, uint32_t *mask, gard_fw_fault_t *first)
+{
+    if (fw == NULL) {
+        return GARD_FW_EINVAL;
+    }
+    if (mask != NULL) {
+        *mask = fw->safety.latched;
+    }
+    if (first != NULL) {
+        *first = fw->safety.first;
+    }
+    return GARD_FW_OK;
+}
+
+bool gard_fw_homed(const gard_fw_t *fw)
+{
+    return fw != NULL && both_homed(fw);
+}
+
+const gard_fw_telemetry_t *gard_fw_telemetry(const gard_fw_t *fw)
+{
+    return (fw == NULL) ? NULL : &fw->telemetry;
+}
+
+gard_fw_status_t gard_fw_set_telemetry_buffer(gard_fw_t *fw, gard_fw_telemetry_t *buf,
+                                              uint32_t cap)
+{
+    if (fw == NULL || (buf == NULL && cap != 0u)) {
+        return GARD_FW_EINVAL;
+    }
+    fw->ring = (cap == 0u) ? NULL : buf;
+    fw->ring_cap = (buf == NULL) ? 0u : cap;
+    fw->ring_head = 0u;
+    fw->ring_count = 0u;
+    return GARD_FW_OK;
+}
+
+int32_t gard_fw_telemetry_pop(gard_fw_t *fw, gard_fw_telemetry_t *out)
+{
+    uint32_t tail;
+    if (fw == NULL || out == NULL) {
+        return GARD_FW_EINVAL;
+    }
+    if (fw->ring == NULL || fw->ring_count == 0u) {
+        return 0;
+    }
+    tail = (fw->ring_head + fw->ring_cap - fw->ring_count) % fw->ring_cap;
+    *out = fw->ring[tail];
+    fw->ring_count--;
+    return 1;
+}
+
+const char *gard_fw_state_name(gard_fw_state_t state)
+{
+    static const char *const names[] = {"BOOT",  "CALIBRATING", "CONFIGURING",    "HOMING",
+                                        "READY", "RUNNING",     "PROTECTIVE_STOP"};
+    if ((uint32_t)state > (uint32_t)GARD_FW_STATE_PROTECTIVE_STOP) {
+        return "?";
+    }
+    return names[state];
+}
