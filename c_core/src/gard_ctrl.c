@@ -208,8 +208,10 @@ static void limit_output(const gard_ctrl_params_t *p, const float v_prev[2], con
     for (int i = 0; i < 2; i++) {
         const float room_hi = p->workspace_max_mm[i] - pos[i];
         const float room_lo = pos[i] - p->workspace_min_mm[i];
-        const float up = room_hi > 0.0f ? sqrtf(2.0f * p->a_max_mm_s2 * room_hi) : 0.0f;
-        const float down = room_lo > 0.0f ? sqrtf(2.0f * p->a_max_mm_s2 * room_lo) : 0.0f;
+        /* Brake at half the acceleration limit: the other half is headroom
+         * for the drives' velocity-loop lag and the tick quantisation. */
+        const float up = room_hi > 0.0f ? sqrtf(p->a_max_mm_s2 * room_hi) : 0.0f;
+        const float down = room_lo > 0.0f ? sqrtf(p->a_max_mm_s2 * room_lo) : 0.0f;
         if (v[i] > up) {
             v[i] = up;
             *flags |= GARD_FLAG_WORKSPACE;

@@ -11,9 +11,10 @@
  *                if a spring map is attached, else the map)
  *
  * then, in every mode: speed limit (whole vector scaled, so IEVC's direction
- * survives), acceleration limit on the change of the command, and workspace
- * braking (an axis may only approach a workspace edge at a speed it can shed
- * within the remaining distance at a_max).
+ * survives), workspace braking (an axis may only approach a workspace edge at
+ * a speed it can shed within the remaining distance at a_max / 2, the other
+ * half being headroom for the drives' lag), and the acceleration limit on the
+ * change of the command.
  *
  * Inputs: position (mm), measured velocity (mm/s), force (N), period (s).
  * Output: target velocity (mm/s) per axis and GARD_FLAG_* status flags.
