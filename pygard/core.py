@@ -359,6 +359,7 @@ class ControlParams:
     ievc_variant: str = "subcell"  # or "paper"
     path_speed_mm_s: float = 20.0
     path_dir: tuple = (1.0, 0.0)
+    path_centerline: bool = True  # Powered/guided aim at the band's centre line
     mass_kg: float = 10.0
     damping_n_s_per_m: float = 0.0
     friction_mu: float = 0.02
@@ -385,6 +386,7 @@ class ControlParams:
         p.ievc.variant = 0 if self.ievc_variant == "subcell" else 1
         p.path_speed_mm_s = self.path_speed_mm_s
         p.path_dir = list(self.path_dir)
+        p.path_centerline = int(bool(self.path_centerline))
         p.admittance.mass_kg = self.mass_kg
         p.admittance.damping_n_s_per_m = self.damping_n_s_per_m
         p.admittance.friction_mu = self.friction_mu

@@ -62,11 +62,12 @@ def hand_stroke(seed: int, closed: bool, n: int = 2000, size_mm: float = 110.0) 
 
 @dataclass
 class Shape:
-    """A trajectory: its map, and what the ideal-curve distance is measured to."""
+    """A trajectory: its map, its ideal curve, where and which way to start."""
 
     name: str
     mrm: object
-    ideal_pts: np.ndarray  # dense points on the ideal curve
+    ideal_distance: Callable  # positions (n, 2) -> distance to the ideal curve (n,)
+    ideal_pts: np.ndarray     # points along the ideal curve, in order (for hand models)
     start: tuple
     start_dir: tuple
 
@@ -77,14 +78,16 @@ def shape(name: str, res_mm: float = RES_MM, band_mm: float = BAND_MM, pool_tile
         f = maps.lemniscate(120.0, CENTER)
         ext = (cx - 140, cx + 140, cy - 70, cy + 70)
         m = maps.from_implicit(f, band_mm, _snap(ext, res_mm), res_mm, pool_tiles)
-        ideal = maps.sample_implicit_curve(f, ext, res_mm)
-        return Shape(name, m, ideal, (cx + 120.0, cy), (0.0, 1.0))
+        t = np.linspace(0, 2 * np.pi, 4000, endpoint=False)  # x = cos t, y = sin t cos t
+        pts = np.column_stack([cx + 120 * np.cos(t), cy + 120 * np.sin(t) * np.cos(t)])
+        return Shape(name, m, lambda p: metrics.distance_to_implicit(f, p), pts, (cx + 120.0, cy), (0.0, 1.0))
     if name == "circle":
         f = maps.circle(100.0, CENTER)
         ext = (cx - 110, cx + 110, cy - 110, cy + 110)
         m = maps.from_implicit(f, band_mm, _snap(ext, res_mm), res_mm, pool_tiles)
-        ideal = maps.sample_implicit_curve(f, ext, res_mm)
-        return Shape(name, m, ideal, (cx + 100.0, cy), (0.0, 1.0))
+        t = np.linspace(0, 2 * np.pi, 4000, endpoint=False)
+        pts = np.column_stack([cx + 100 * np.cos(t), cy + 100 * np.sin(t)])
+        return Shape(name, m, lambda p: metrics.distance_to_implicit(f, p), pts, (cx + 100.0, cy), (0.0, 1.0))
     if name in ("hand_closed", "hand_line"):
         closed = name == "hand_closed"
         pts = hand_stroke(7 if closed else 11, closed)
@@ -92,9 +95,9 @@ def shape(name: str, res_mm: float = RES_MM, band_mm: float = BAND_MM, pool_tile
         hi = pts.max(axis=0) + 10
         ext = _snap((lo[0], hi[0], lo[1], hi[1]), res_mm)
         m = maps.from_polyline(pts, band_mm, ext, res_mm, closed=closed, pool_tiles=pool_tiles)
-        dense = _densify(pts, closed)
         d = pts[1] - pts[0]
-        return Shape(name, m, dense, tuple(pts[0]), tuple(d / np.hypot(*d)))
+        return Shape(name, m, lambda p: metrics.distance_to_polyline(pts, p, closed), pts,
+                     tuple(pts[0]), tuple(d / np.hypot(*d)))
     raise ValueError(f"unknown shape {name!r}")
 
 
@@ -102,17 +105,6 @@ def _snap(ext, res):
     x0, x1, y0, y1 = ext
     return (np.floor(x0 / res) * res, np.ceil(x1 / res) * res, np.floor(y0 / res) * res,
             np.ceil(y1 / res) * res)
-
-
-def _densify(pts, closed, step=0.01):
-    if closed:
-        pts = np.vstack([pts, pts[:1]])
-    seg = np.diff(pts, axis=0)
-    n = np.maximum(1, np.ceil(np.hypot(seg[:, 0], seg[:, 1]) / step)).astype(int)
-    out = [pts[:1]]
-    for a, d, k in zip(pts[:-1], seg, n):
-        out.append(a + (np.arange(1, k + 1) / k)[:, None] * d)
-    return np.vstack(out)
 
 
 def sampled_noise(n_ticks: int, magnitude_n: float, seed: int, dt_s: float = DT_S) -> np.ndarray:
@@ -135,12 +127,12 @@ def run_powered(name: str, speed_mm_s: float = 50.0, laps_s: float = 20.0,
     n = int(laps_s / DT_S)
     tr = c.run(n, DT_S, s.start, Plant())
     d_out = metrics.distance_outside(s.mrm, tr.pos_mm)
-    d_ideal = metrics.distance_to_points(s.ideal_pts, tr.pos_mm[::10])
+    d_ideal = s.ideal_distance(tr.pos_mm[::10])
     return {"shape": name, "speed_mm_s": speed_mm_s, "ticks": n,
             "mae_mm": float(d_out.mean()), "max_outside_mm": float(d_out.max()),
             "ideal_mean_mm": float(d_ideal.mean()), "ideal_max_mm": float(d_ideal.max()),
             "path_mm": float(np.sum(np.hypot(*np.diff(tr.pos_mm, axis=0).T))),
-            "trace": tr, "map": s.mrm, "ideal": s.ideal_pts}
+            "trace": tr, "map": s.mrm, "ideal_pts": s.ideal_pts}
 
 
 # -- Transparent Mode, admittance (Fig. 7, Table 2) ---------------------------
@@ -182,10 +174,10 @@ def run_aan_hard(name: str, noise_n: float, seconds: float = 10.0, seed: int = 1
     c = Controller(s.mrm, p)
     c.set_mode("aan_hard", s.start)
     n = int(seconds / DT_S)
-    # The subject pulls toward a point moving along the ideal curve.
-    idx = np.linspace(0, 1, n)
-    pts = s.ideal_pts[np.argsort(np.arctan2(s.ideal_pts[:, 1] - CENTER[1], s.ideal_pts[:, 0] - CENTER[0]))]
-    k = (np.floor(idx * len(pts) * seconds / 6.0 + 0.03 * len(pts)).astype(int)) % len(pts)
+    # The subject pulls toward a point moving along the ideal curve, one lap
+    # per 6 s, a little ahead of the end-effector.
+    pts = s.ideal_pts
+    k = (np.floor(np.arange(n) * DT_S / 6.0 * len(pts) + 0.03 * len(pts)).astype(int)) % len(pts)
     targets = pts[k]
     extra = sampled_noise(n, noise_n, seed) if noise_n > 0 else None
     tr = c.run(n, DT_S, s.start, Plant(), hand_target_mm=targets, hand_k_n_per_mm=0.1,

@@ -152,28 +152,3 @@ def circle(radius_mm: float, center_mm=(0.0, 0.0)) -> Callable:
     def f(X, Y):
         return (X - cx) ** 2 + (Y - cy) ** 2 - radius_mm ** 2
     return f
-
-
-def sample_implicit_curve(f: Callable, extent: Extent, res_mm: float, refine: int = 8) -> np.ndarray:
-    """Points on ``f = 0`` for the distance-to-ideal-curve metric: zero
-    crossings along grid rows and columns at ``res_mm / refine`` spacing,
-    each located by linear interpolation. Returns (n, 2) mm."""
-    x0, x1, y0, y1 = extent
-    step = res_mm / refine
-    xs = np.arange(x0, x1, step)
-    ys = np.arange(y0, y1, step)
-    pts = []
-    X, Y = np.meshgrid(xs, ys)
-    V = f(X, Y)
-    # crossings along x
-    s = np.signbit(V[:, :-1]) != np.signbit(V[:, 1:])
-    iy, ix = np.nonzero(s)
-    a, b = V[iy, ix], V[iy, ix + 1]
-    t = a / (a - b)
-    pts.append(np.column_stack([xs[ix] + t * step, ys[iy]]))
-    s = np.signbit(V[:-1, :]) != np.signbit(V[1:, :])
-    iy, ix = np.nonzero(s)
-    a, b = V[iy, ix], V[iy + 1, ix]
-    t = a / (a - b)
-    pts.append(np.column_stack([xs[ix], ys[iy] + t * step]))
-    return np.vstack(pts)

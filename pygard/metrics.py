@@ -4,8 +4,8 @@
   each recorded position, the distance to the permitted area if the position
   is outside it, else 0. Cells are squares of the map's resolution, so the
   distance is to the nearest permitted cell's square, not its centre.
-* :func:`distance_to_curve` — distance to the ideal curve (an implicit curve
-  sampled densely, or a polyline), which does not hide errors inside the band.
+* :func:`distance_to_implicit`, :func:`distance_to_polyline` — distance to the
+  ideal curve, which does not hide errors inside the band.
 * :func:`velocity_mae` — mean absolute error per axis (Table 2).
 """
 from __future__ import annotations
@@ -64,51 +64,40 @@ def mae_outside(m: MotionRestrictionMap, pos_mm) -> float:
     return float(np.mean(d))
 
 
-def distance_to_points(curve_pts_mm, pos_mm, cell_mm: float = 1.0) -> np.ndarray:
-    """Distance from each position to the nearest of a dense set of curve
-    points (bucketed, so large sets stay fast)."""
-    c = np.asarray(curve_pts_mm, dtype=np.float64).reshape(-1, 2)
-    p = np.asarray(pos_mm, dtype=np.float64).reshape(-1, 2)
-    key = np.floor(c / cell_mm).astype(np.int64)
-    order = np.lexsort((key[:, 1], key[:, 0]))
-    c, key = c[order], key[order]
-    buckets: dict = {}
-    uniq, start = np.unique(key, axis=0, return_index=True)
-    ends = np.append(start[1:], len(c))
-    for (kx, ky), s, e in zip(uniq.tolist(), start, ends):
-        buckets[(kx, ky)] = c[s:e]
-    out = np.empty(len(p))
-    pk = np.floor(p / cell_mm).astype(np.int64)
-    for i, (kx, ky) in enumerate(pk.tolist()):
-        best = np.inf
-        ring = 0
-        while True:
-            cand = [buckets[(kx + a, ky + b)] for a in range(-ring - 1, ring + 2)
-                    for b in range(-ring - 1, ring + 2) if (kx + a, ky + b) in buckets]
-            if cand:
-                q = np.vstack(cand)
-                best = float(np.min(np.hypot(q[:, 0] - p[i, 0], q[:, 1] - p[i, 1])))
-                if best <= (ring + 1) * cell_mm:
-                    break
-            ring = ring * 2 + 1
-            if ring > 512:
-                break
-        out[i] = best
-    return out
+def distance_to_implicit(f, pos_mm, iterations: int = 4, h_mm: float = 1e-4) -> np.ndarray:
+    """Distance from each position to the curve f(x, y) = 0: Newton projection
+    p <- p - f grad f / |grad f|^2 from the position (exact for positions
+    near the curve, where the recorded trajectories are)."""
+    p0 = np.asarray(pos_mm, dtype=np.float64).reshape(-1, 2)
+    p = p0.copy()
+    for _ in range(iterations):
+        x, y = p[:, 0], p[:, 1]
+        v = f(x, y)
+        gx = (f(x + h_mm, y) - f(x - h_mm, y)) / (2 * h_mm)
+        gy = (f(x, y + h_mm) - f(x, y - h_mm)) / (2 * h_mm)
+        g2 = gx * gx + gy * gy
+        ok = g2 > 1e-18
+        step = np.where(ok, v / np.where(ok, g2, 1.0), 0.0)
+        p = p - np.column_stack([step * gx, step * gy])
+    return np.hypot(*(p - p0).T)
 
 
-def distance_to_polyline(points_mm, pos_mm, closed: bool = False, step_mm: float = 0.005) -> np.ndarray:
-    """Distance to a polyline, by sampling it every ``step_mm`` (error <= step/2)."""
+def distance_to_polyline(points_mm, pos_mm, closed: bool = False, chunk: int = 2048) -> np.ndarray:
+    """Exact distance from each position to a polyline (point-to-segment)."""
     pts = np.asarray(points_mm, dtype=np.float64).reshape(-1, 2)
     if closed:
         pts = np.vstack([pts, pts[:1]])
-    seg = np.diff(pts, axis=0)
-    lens = np.hypot(seg[:, 0], seg[:, 1])
-    dense = [pts[:1]]
-    for a, d, n in zip(pts[:-1], seg, np.maximum(1, np.ceil(lens / step_mm)).astype(int)):
-        t = (np.arange(1, n + 1) / n)[:, None]
-        dense.append(a + t * d)
-    return distance_to_points(np.vstack(dense), pos_mm)
+    a = pts[:-1]
+    d = pts[1:] - a
+    dd = np.maximum((d * d).sum(axis=1), 1e-30)
+    p = np.asarray(pos_mm, dtype=np.float64).reshape(-1, 2)
+    out = np.empty(len(p))
+    for i in range(0, len(p), chunk):
+        q = p[i:i + chunk, None, :] - a[None, :, :]
+        t = np.clip((q * d[None]).sum(axis=2) / dd[None], 0.0, 1.0)
+        r = q - t[..., None] * d[None]
+        out[i:i + chunk] = np.sqrt((r * r).sum(axis=2).min(axis=1))
+    return out
 
 
 def velocity_mae(desired_mm_s, measured_mm_s) -> tuple[float, float]:

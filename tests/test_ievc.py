@@ -11,9 +11,10 @@ from pygard.errors import GardInvalidArgument, check
 RINGS = RingCache(2, 40)
 
 
-def ievc(m, p, v, lookahead=0.02, variant=0, brake=1600.0):
+def ievc(m, p, v, lookahead=0.02, variant=0, brake=1600.0, centerline=0):
     prm = ffi.new("gard_ievc_params_t *", {"lookahead_s": lookahead, "recovery_speed_mm_s": 10.0,
-                                            "brake_mm_s2": brake, "variant": variant})
+                                            "brake_mm_s2": brake, "variant": variant,
+                                            "centerline": centerline})
     view = lib.gard_view_of_map(m._c)
     out = ffi.new("float[2]")
     flags = ffi.new("uint32_t *")
@@ -46,21 +47,22 @@ def scene(draw):
     a = draw(st.floats(0, 2 * np.pi))
     v = (speed * np.cos(a), speed * np.sin(a))
     variant = draw(st.sampled_from([0, 1]))
-    return m, p, v, variant
+    centerline = draw(st.sampled_from([0, 1]))
+    return m, p, v, (variant, centerline)
 
 
 @given(scene())
 def test_output_never_faster_and_never_backward(s):
-    m, p, v, variant = s
-    out, _ = ievc(m, p, v, variant=variant)
+    m, p, v, (variant, centre) = s
+    out, _ = ievc(m, p, v, variant=variant, centerline=centre)
     assert np.hypot(*out) <= np.hypot(*v) * (1 + 1e-5) + 1e-6
     assert out @ np.asarray(v) >= -1e-6
 
 
 @given(scene())
 def test_one_tick_never_ends_more_than_a_cell_inside_the_prohibited_area(s):
-    m, p, v, variant = s
-    out, _ = ievc(m, p, v, variant=variant)
+    m, p, v, (variant, centre) = s
+    out, _ = ievc(m, p, v, variant=variant, centerline=centre)
     q = np.asarray(p) + out * 0.001
     assert metrics.distance_outside(m, q[None, :])[0] <= m.res_mm
 

@@ -23,6 +23,8 @@ void gard_ctrl_default_params(gard_ctrl_params_t *p)
     p->ievc.recovery_speed_mm_s = 10.0f;
     p->ievc.brake_mm_s2 = 1600.0f;
     p->ievc.variant = GARD_IEVC_SUBCELL;
+    p->ievc.centerline = 0u;
+    p->path_centerline = 1u;
     p->path_speed_mm_s = 20.0f;
     p->path_dir[0] = 1.0f;
     p->path_dir[1] = 0.0f;
@@ -74,7 +76,7 @@ gard_status_t gard_ctrl_params_check(const gard_ctrl_params_t *p)
         !in_range(p->workspace_max_mm[0], -1.0e5f, 1.0e5f) ||
         !in_range(p->workspace_max_mm[1], -1.0e5f, 1.0e5f) ||
         !in_range(p->path_speed_mm_s, 0.0f, p->v_max_mm_s) ||
-        !(gard_norm2(p->path_dir[0], p->path_dir[1]) > 1.0e-6f) ||
+        !(gard_norm2(p->path_dir[0], p->path_dir[1]) > 1.0e-6f) || p->path_centerline > 1u ||
         !in_range(p->guide_k_n_per_mm, 0.0f, 100.0f) ||
         !in_range(p->guide_c_n_s_per_mm, 0.0f, 10.0f) ||
         !(p->guide_lead_mm > 0.0f && p->guide_lead_mm <= 1000.0f)) {
@@ -238,16 +240,18 @@ static void march(const gard_ctrl_t *c, const float q[2], float dir[2], float v[
 {
     const gard_view_t view = gard_view_of_map(c->map);
     const float speed = c->params.path_speed_mm_s;
+    gard_ievc_params_t ip = c->params.ievc;
+    ip.centerline = c->params.path_centerline;
     float want[2] = {speed * dir[0], speed * dir[1]};
     uint32_t f = 0;
-    (void)gard_ievc_step(&c->params.ievc, c->rings, c->map, &view, q, want, v, &f);
+    (void)gard_ievc_step(&ip, c->rings, c->map, &view, q, want, v, &f);
     if (speed > 0.0f && (f & (GARD_FLAG_BLOCKED | GARD_FLAG_LOST)) != 0u) {
         dir[0] = -dir[0];
         dir[1] = -dir[1];
         want[0] = -want[0];
         want[1] = -want[1];
         f = GARD_FLAG_REVERSED;
-        (void)gard_ievc_step(&c->params.ievc, c->rings, c->map, &view, q, want, v, &f);
+        (void)gard_ievc_step(&ip, c->rings, c->map, &view, q, want, v, &f);
     }
     const float n = gard_norm2(v[0], v[1]);
     if (n > GARD_IEVC_SPEED_EPS_MM_S) {

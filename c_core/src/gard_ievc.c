@@ -153,7 +153,7 @@ gard_status_t gard_ievc_params_check(const gard_ievc_params_t *p)
     if (!(p->lookahead_s > 0.0f && p->lookahead_s <= 1.0f) ||
         !(p->recovery_speed_mm_s >= 0.0f && p->recovery_speed_mm_s <= 1000.0f) ||
         !(p->brake_mm_s2 >= 0.0f && p->brake_mm_s2 <= 1.0e5f) ||
-        p->variant > (uint32_t)GARD_IEVC_PAPER) {
+        p->variant > (uint32_t)GARD_IEVC_PAPER || p->centerline > 1u) {
         return GARD_ERANGE;
     }
     return GARD_OK;
@@ -202,6 +202,33 @@ static int32_t walk_forward(const gard_ring_point_t *p, uint32_t n, const gard_v
         }
     }
     return -1;
+}
+
+/* Middle of the run of permitted ring points around index i (the arc where
+ * the circle crosses a trajectory band): the circle meets the band's centre
+ * line there. Each side is walked at most n/2 points. */
+static uint32_t run_middle(const gard_ring_point_t *p, uint32_t n, const gard_view_t *view,
+                           int32_t cx, int32_t cy, uint32_t i)
+{
+    uint32_t lo = 0;
+    uint32_t hi = 0;
+    while (lo < n / 2u) {
+        const uint32_t k = (i + n - lo - 1u) % n;
+        if (!gard_view_permitted(view, cx + p[k].dx, cy + p[k].dy)) {
+            break;
+        }
+        lo++;
+    }
+    while (hi < n / 2u) {
+        const uint32_t k = (i + hi + 1u) % n;
+        if (!gard_view_permitted(view, cx + p[k].dx, cy + p[k].dy)) {
+            break;
+        }
+        hi++;
+    }
+    /* The middle of [i - lo, i + hi]. */
+    const int32_t off = ((int32_t)hi - (int32_t)lo) / 2;
+    return (uint32_t)(((int32_t)i + (int32_t)n + off) % (int32_t)n);
 }
 
 /* Best-aligned permitted point on one ring, any alignment; -1 if none. */
@@ -285,7 +312,15 @@ gard_status_t gard_ievc_step(const gard_ievc_params_t *params, const gard_ring_c
     float dx;
     float dy;
     if (best >= 0) {
-        aim(params->variant, &ring[best], cx, cy, fx, fy, &dx, &dy);
+        uint32_t target = (uint32_t)best;
+        if (params->centerline) {
+            const uint32_t mid = run_middle(ring, n, view, cx, cy, target);
+            /* Keep the middle only while it is still ahead. */
+            if (vx * ring[mid].ux + vy * ring[mid].uy > 0.0f) {
+                target = mid;
+            }
+        }
+        aim(params->variant, &ring[target], cx, cy, fx, fy, &dx, &dy);
         const float proj = vx * dx + vy * dy;
         const float m = proj > 0.0f ? proj : 0.0f;
         v_out_mm_s[0] = m * dx;

@@ -49,6 +49,7 @@ gard_view_t gard_view_of_map(const gard_map_t *m);
 
 typedef struct {
     float lookahead_s; float recovery_speed_mm_s; float brake_mm_s2; uint32_t variant;
+    uint32_t centerline;
 } gard_ievc_params_t;
 gard_status_t gard_ievc_params_check(const gard_ievc_params_t *p);
 gard_status_t gard_ievc_step(const gard_ievc_params_t *params, const gard_ring_cache_t *rings,
@@ -91,7 +92,7 @@ typedef struct {
     float v_max_mm_s; float a_max_mm_s2;
     float workspace_min_mm[2]; float workspace_max_mm[2];
     gard_ievc_params_t ievc;
-    float path_speed_mm_s; float path_dir[2];
+    float path_speed_mm_s; float path_dir[2]; uint32_t path_centerline;
     gard_admittance_params_t admittance;
     gard_impedance_params_t impedance;
     float guide_k_n_per_mm; float guide_c_n_s_per_mm; float guide_lead_mm;

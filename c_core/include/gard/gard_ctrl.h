@@ -61,6 +61,7 @@ typedef struct {
     /* POWERED and the guided point */
     float path_speed_mm_s;       /* [0, v_max] */
     float path_dir[2];           /* initial direction (need not be unit, non-zero) */
+    uint32_t path_centerline;    /* 1 (default): follow the band's centre line */
     /* TRANSPARENT / AAN / GUIDED */
     gard_admittance_params_t admittance;
     /* AAN_SOFT */

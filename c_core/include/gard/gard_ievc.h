@@ -33,6 +33,12 @@
  *  - Variant GARD_IEVC_PAPER aims at the integer candidate offset from the
  *    current cell, as Algorithm 1; GARD_IEVC_SUBCELL (default) aims from
  *    the exact position at the candidate cell's centre.
+ *  - centerline = 1 (a refinement for following trajectories: Powered mode
+ *    and the guided point) aims at the middle of the run of permitted ring
+ *    points around the best candidate, where the circle crosses the band's
+ *    centre line, instead of the band's edge; it falls back to the best
+ *    candidate when the middle is not ahead. Off for free motion (an area's
+ *    run is the whole forward half).
  *
  * Memory: the ring cache (circleMap of Algorithm 4 for every radius) lives
  * in caller memory, gard_ring_cache_points() entries. No allocation.
@@ -117,6 +123,7 @@ typedef struct {
     float recovery_speed_mm_s;  /* [0, 1000]; speed cap while RECOVERING */
     float brake_mm_s2;          /* [0, 1e5]; deceleration for the braking radius, 0 = off */
     uint32_t variant;           /* gard_ievc_variant_t */
+    uint32_t centerline;        /* 1: aim at the middle of the permitted arc */
 } gard_ievc_params_t;
 
 /* Checks a parameter set: GARD_OK, EINVAL (NaN/NULL) or ERANGE. */
