@@ -77,6 +77,8 @@ class ReferenceTraffic:
             send(C.COB_HEARTBEAT + C.NODE_CONTROLLER, b"\x05")
         if not self.started:
             if self.booted >= 2:
+                for node in (C.NODE_X, C.NODE_Y):          # mode 9 (CSV): one expedited SDO write
+                    send(C.COB_SDO_RX + node, struct.pack("<BHBi", 0x2F, 0x6060, 0, C.MODE_CSV))
                 send(C.COB_NMT, b"\x01\x00")
                 self.started = True
         else:

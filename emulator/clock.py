@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import heapq
 import threading
+from collections import deque
 import time
 from typing import Any, Callable, List, Optional
 
@@ -70,6 +71,7 @@ class Clock:
         self._queue: List[list] = []
         self._seq = 0
         self._horizon = -1          # end time of the innermost run_until
+        self._inbox: deque = deque()
         self.events_run = 0
 
     # -- time ---------------------------------------------------------------
@@ -102,6 +104,20 @@ class Clock:
             raise ValueError(f"period must be > 0 us, got {period_us}")
         first = self._now + period_us if start_us is None else start_us
         return Periodic(self, int(period_us), fn, args, int(first))
+
+    def call_threadsafe(self, fn: Callable, *args: Any) -> None:
+        """From another thread: run ``fn(*args)`` at the start of the next paced slice.
+
+        Only :meth:`run_paced` drains these; use it to touch a rig that runs
+        in a background thread (``deque.append`` is atomic in CPython).
+        """
+        self._inbox.append((fn, args))
+
+    def _drain_inbox(self) -> None:
+        inbox = self._inbox
+        while inbox:
+            fn, args = inbox.popleft()
+            self.call_at(self._now, fn, *args)
 
     @staticmethod
     def cancel(entry: Optional[list]) -> None:
@@ -172,6 +188,7 @@ class Clock:
         wall0 = time.perf_counter()
         virt0 = self._now
         while (stop is None or not stop.is_set()) and (t_end_us is None or self._now < t_end_us):
+            self._drain_inbox()
             target = self._now + slice_us
             if t_end_us is not None and target > t_end_us:
                 target = t_end_us

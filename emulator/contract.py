@@ -51,6 +51,10 @@ COB_SDO_TX = 0x580    # server -> client, + node id
 COB_SDO_RX = 0x600    # client -> server, + node id
 COB_HEARTBEAT = 0x700
 
+MODE_PV = 3           # 0x6060 values the drives support
+MODE_HOMING = 6
+MODE_CSV = 9
+
 # -- mechanics defaults ----------------------------------------------------------
 LEAD_MM_PER_REV = 2.0
 COUNTS_PER_REV = 4000

@@ -70,6 +70,7 @@ FAULT_REACTION = State.FAULT_REACTION_ACTIVE
 FAULT = State.FAULT
 
 _EMCY = struct.Struct("<HB5s")
+_STANDSTILL = 1.0                 # counts/s
 _PDO_INVALID = 0x80000000
 _RTR_NOT_ALLOWED = 0x40000000
 
@@ -207,7 +208,13 @@ class Drive:
     # ---------------------------------------------------------------- helpers
     @property
     def velocity_counts_s(self) -> float:
+        """Motor velocity now (counts/s)."""
+        self._advance(self.clock._now)
         return self._v
+
+    def catch_up(self) -> None:
+        """Run the loop up to now, so that attributes read from outside are current."""
+        self._advance(self.clock._now)
 
     def state_at(self, t_us: int) -> Tuple[float, float]:
         """True axis position (mm) and velocity (mm/s) at ``t_us`` (now or later), between grid steps linearly."""
@@ -986,6 +993,8 @@ class Drive:
                 c = self._coast_step
                 v_new = 0.0 if -c <= v <= c else (v - c if v > 0 else v + c)
                 d_uc = (v + v_new) * (0.5 * L)
+        if dem == 0.0 and -_STANDSTILL < v_new < _STANDSTILL:
+            v_new = 0.0                   # below the standstill window the drive calls it stopped
         ax = self.axis
         if d_uc != 0.0 and ax.move(int(round(d_uc))):
             v_new = 0.0

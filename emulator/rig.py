@@ -259,10 +259,13 @@ class Rig:
 
     # ------------------------------------------------------------ running
     def run_for(self, duration_us: int) -> None:
-        self.clock.run_until(self.clock.now_us + duration_us)
+        self.run_until(self.clock.now_us + duration_us)
 
     def run_until(self, t_us: int) -> None:
+        """Run the world to ``t_us``; afterwards every model's state is that of ``t_us``."""
         self.clock.run_until(t_us)
+        self._dx.catch_up()
+        self._dy.catch_up()
 
     def start_realtime(self, factor: float = 1.0) -> None:
         """Run the clock in a background thread, ``factor`` x wall-clock speed (for canopen peers)."""

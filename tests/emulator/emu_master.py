@@ -197,7 +197,7 @@ class PythonMaster:
             s.write(mp, 0, len(maps), 1)
             s.write(com, 2, ttype, 1)
             s.write(com, 1, rtr | cob, 4)
-        s.write(0x6060, 0, C.MODE_CSV if hasattr(C, "MODE_CSV") else 9, 1)
+        s.write(0x6060, 0, C.MODE_CSV, 1)
         s.read(0x6061, 0)
 
     # ---------------------------------------------------------------- tick
