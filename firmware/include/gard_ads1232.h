@@ -104,6 +104,7 @@ typedef struct gard_fw_ads1232_channel {
     gard_fw_ads1232_phase_t phase;
     gard_fw_ads1232_error_t error;
     bool calibrate_next;   /* first data after settling starts calibration  */
+    bool standby_req;      /* enter standby at the next data ready          */
     uint64_t wait_us;      /* phase entry or last sample: timeout origin    */
     bool has_sample;
     int32_t code;          /* newest raw code                               */
@@ -161,8 +162,11 @@ gard_fw_status_t gard_fw_ads1232_start(gard_fw_ads1232_t *adc, uint64_t now_us);
  * Restart with gard_fw_ads1232_start() on a later call (PDWN low >= 1 tick). */
 gard_fw_status_t gard_fw_ads1232_power_down(gard_fw_ads1232_t *adc);
 
-/* Hold every SCLK high: the ADCs enter standby after ~12.46 ms. ESTATE
- * unless powered. */
+/* Request standby: at each channel's next data ready poll() raises SCLK
+ * (unread word; SBAS350 enters standby that way) and holds it; the ADC is
+ * in standby ~12.46 ms later. Raising SCLK at any other time would be the
+ * 26th clock of the last word and start a calibration. ESTATE unless
+ * powered. */
 gard_fw_status_t gard_fw_ads1232_standby(gard_fw_ads1232_t *adc);
 
 /* SCLKs low again; channels SETTLING (offset calibration is retained, so

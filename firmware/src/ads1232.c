@@ -153,6 +153,7 @@ gard_fw_status_t gard_fw_ads1232_power_down(gard_fw_ads1232_t *adc)
         adc->hal->gpio_write(adc->hal->ctx, adc->cfg.channel[i].sclk_pin, 0u);
         adc->ch[i].phase = GARD_FW_ADS1232_OFF;
         adc->ch[i].error = GARD_FW_ADS1232_ERR_NONE;
+        adc->ch[i].standby_req = false;
     }
     adc->hal->gpio_write(adc->hal->ctx, adc->cfg.pdwn_pin, 0u);
     adc->powered = false;
@@ -169,8 +170,7 @@ gard_fw_status_t gard_fw_ads1232_standby(gard_fw_ads1232_t *adc)
         return GARD_FW_ESTATE;
     }
     for (i = 0u; i < GARD_FW_ADS1232_CHANNELS; i++) {
-        adc->hal->gpio_write(adc->hal->ctx, adc->cfg.channel[i].sclk_pin, 1u);
-        adc->ch[i].phase = GARD_FW_ADS1232_STANDBY;
+        adc->ch[i].standby_req = true;
     }
     return GARD_FW_OK;
 }
@@ -314,6 +314,17 @@ int32_t gard_fw_ads1232_poll(gard_fw_ads1232_t *adc, uint64_t now_us)
         }
         ready = (adc->hal->gpio_read(adc->hal->ctx, adc->cfg.channel[i].dout_pin) & 1u) == 0u;
         waited = gard_fw_elapsed_us(now_us, c->wait_us);
+        if (c->standby_req) {
+            /* SCLK goes high only at data ready: that edge is the first
+             * clock of a word, never the 26th of the last one (which
+             * would start a calibration) */
+            if (ready) {
+                adc->hal->gpio_write(adc->hal->ctx, adc->cfg.channel[i].sclk_pin, 1u);
+                c->standby_req = false;
+                c->phase = GARD_FW_ADS1232_STANDBY;
+            }
+            continue;
+        }
         if (!ready) {
             if (c->phase == GARD_FW_ADS1232_SETTLING && waited > adc->startup_timeout_us) {
                 c->error = GARD_FW_ADS1232_ERR_STARTUP_TIMEOUT;

@@ -557,6 +557,9 @@ void fake_advance(fake_hal_t *f, uint32_t us)
 {
     int i;
     f->now += us;
+    for (i = 0; i < 3; i++) {
+        ads_update(f, &f->ads[i]);
+    }
     if (!f->drives_attached) {
         return;
     }
