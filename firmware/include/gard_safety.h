@@ -145,8 +145,9 @@ gard_fw_status_t gard_fw_safety_reset(gard_fw_safety_t *s, uint32_t ignore);
 
 /* Limit/clamp one axis command: finite check, speed limit, acceleration
  * ramp from v_prev, then (when homed) the braking curve
- * v <= sqrt(2 * stop_decel * distance to the soft limit) toward each limit
- * and 0 at or beyond it. EINVAL: NULL, axis, non-finite inputs, dt <= 0. */
+ * v <= min(sqrt(2 * stop_decel * d), d / dt) toward each limit (d its
+ * distance; the second term keeps one tick from crossing it) and 0 at or
+ * beyond it. EINVAL: NULL, axis, non-finite inputs, dt <= 0. */
 gard_fw_status_t gard_fw_safety_clamp(const gard_fw_safety_t *s, uint8_t axis, float v_req,
                                       float v_prev, float pos_mm, bool homed, float dt_s,
                                       float *v_out);

@@ -328,6 +328,18 @@ gard_fw_status_t gard_fw_safety_reset(gard_fw_safety_t *s, uint32_t ignore)
     return GARD_FW_OK;
 }
 
+/* Highest speed toward a limit `d` mm away that can still stop at it with
+ * deceleration `a`, and that does not cross it within one tick. */
+static float brake_speed(float a, float d, float dt_s)
+{
+    float v;
+    if (d <= 0.0f) {
+        return 0.0f;
+    }
+    v = sqrtf(2.0f * a * d);
+    return (v * dt_s > d) ? d / dt_s : v;
+}
+
 gard_fw_status_t gard_fw_safety_clamp(const gard_fw_safety_t *s, uint8_t axis, float v_req,
                                       float v_prev, float pos_mm, bool homed, float dt_s,
                                       float *v_out)
@@ -357,12 +369,12 @@ gard_fw_status_t gard_fw_safety_clamp(const gard_fw_safety_t *s, uint8_t axis, f
         float to_max = c->soft_max_mm[axis] - pos_mm;
         float to_min = pos_mm - c->soft_min_mm[axis];
         if (v > 0.0f) {
-            float vmax = (to_max > 0.0f) ? sqrtf(2.0f * c->stop_decel_mm_s2[axis] * to_max) : 0.0f;
+            float vmax = brake_speed(c->stop_decel_mm_s2[axis], to_max, dt_s);
             if (v > vmax) {
                 v = vmax;
             }
         } else if (v < 0.0f) {
-            float vmin = (to_min > 0.0f) ? -sqrtf(2.0f * c->stop_decel_mm_s2[axis] * to_min) : 0.0f;
+            float vmin = -brake_speed(c->stop_decel_mm_s2[axis], to_min, dt_s);
             if (v < vmin) {
                 v = vmin;
             }
