@@ -109,14 +109,14 @@ class CanPort:
 
     def send(self, can_id: int, data: bytes) -> int:
         """Queue a frame: 1 queued, 0 no space in the transmit FIFO, -1 bus-off or silent."""
-        if not self.enabled or self.bus_off:
-            return SEND_ERROR
-        if len(self.tx) >= self.tx_depth:
-            return SEND_FULL
         if not 0 <= can_id <= 0x7FF:
             raise ValueError(f"standard CAN id must be 0..0x7FF, got {can_id:#x}")
         if len(data) > 8:
             raise ValueError(f"classic CAN payload is at most 8 bytes, got {len(data)}")
+        if not self.enabled or self.bus_off:
+            return SEND_ERROR
+        if len(self.tx) >= self.tx_depth:
+            return SEND_FULL
         bus = self.bus
         if bus.rules and bus._apply_tx_rules(self, can_id, data):
             return SEND_OK

@@ -103,8 +103,9 @@ class Rig:
         self._volts = (0.0, 0.0, 0.0)
 
         self._out = [0] * contract.PIN_COUNT
-        self._writers: List[Callable[[int], None]] = [self._not_output(p) for p in range(contract.PIN_COUNT)]
-        self._readers: List[Callable[[], int]] = [(lambda p=p: self._out[p]) for p in range(contract.PIN_COUNT)]
+        # dicts, not lists: a negative or non-integer pin id must fail, not wrap around
+        self._writers: Dict[int, Callable[[int], None]] = {p: self._not_output(p) for p in range(contract.PIN_COUNT)}
+        self._readers: Dict[int, Callable[[], int]] = {p: (lambda p=p: self._out[p]) for p in range(contract.PIN_COUNT)}
         for k, (sclk, dout) in contract.ADC_PINS.items():
             adc = self.adcs[k]
             self._writers[sclk] = adc.sclk
@@ -183,7 +184,7 @@ class Rig:
         """Drive output ``pin`` (contract pin id) to ``level`` (0/1)."""
         try:
             w = self._writers[pin]
-        except (IndexError, TypeError):
+        except (KeyError, TypeError):
             raise ValueError(f"no GPIO pin {pin!r}; valid ids are 0..{contract.PIN_COUNT - 1}") from None
         w(level)
 
@@ -191,7 +192,7 @@ class Rig:
         """Level of ``pin``: inputs from the models, outputs as last written."""
         try:
             r = self._readers[pin]
-        except (IndexError, TypeError):
+        except (KeyError, TypeError):
             raise ValueError(f"no GPIO pin {pin!r}; valid ids are 0..{contract.PIN_COUNT - 1}") from None
         return r()
 

@@ -82,6 +82,7 @@ class _AxisHoming:
     SEEK_MM_S = 20.0
     LATCH_MM_S = 2.0
     PULL_OFF_MM = 1.0
+    BACKOFF_MAX_MM = 5.0
     DEBOUNCE = 3            # consecutive equal reads (ticks)
 
     def __init__(self, master: "PythonMaster", axis: str, travel_mm: float):
@@ -94,6 +95,7 @@ class _AxisHoming:
         self._stable = 0
         self._level = 0
         self._start_counts = 0
+        self._backoff_from = 0
 
     def _debounced(self, pin: int) -> int:
         lvl = self.m.hal.gpio_read(pin)
@@ -119,9 +121,12 @@ class _AxisHoming:
                 return self._alarm("switch not found within 1.5x travel")
             if lvl == 1:
                 self.state = "backoff"
+                self._backoff_from = pos
                 return 0.0
             return -self.SEEK_MM_S
         if self.state == "backoff":
+            if abs(pos - self._backoff_from) > self.BACKOFF_MAX_MM * cpm:
+                return self._alarm("switch still engaged after backing off")
             if lvl == 0:
                 self.zero_counts = pos
                 self.state = "pulloff"
@@ -159,6 +164,7 @@ class PythonMaster:
         self.tpdo_count = {n: 0 for n in self.NODES}
         self.emcy: List[Tuple[int, int, int]] = []
         self.command_mm_s = {"x": 0.0, "y": 0.0}
+        self._last_cw = {n: 0 for n in self.NODES}
         self.adc_channels = adc_channels
         self.adc_state = {k: "wait_first" for k in adc_channels}
         self.adc_codes: Dict[str, List[int]] = {k: [] for k in adc_channels}
@@ -244,8 +250,14 @@ class PythonMaster:
 
     def _controlword(self, node: int) -> int:
         sw = self.statusword[node]
-        if sw & 0x4F == 0x08:
-            return 0x80                                   # fault -> reset (edge from the previous 0x00)
+        if sw & 0x4F == 0x08:                             # fault: reset needs a 0 -> 1 edge on bit 7
+            self._last_cw[node] = 0x00 if self._last_cw[node] == 0x80 else 0x80
+            return self._last_cw[node]
+        self._last_cw[node] = self._state_cw(sw)
+        return self._last_cw[node]
+
+    @staticmethod
+    def _state_cw(sw: int) -> int:
         if sw & 0x4F == 0x40:
             return 0x06                                   # switch on disabled -> shutdown
         if sw & 0x6F == 0x21:
