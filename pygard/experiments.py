@@ -252,3 +252,25 @@ def run_guided(seconds: float = 15.0, speed_mm_s: float = 30.0) -> dict:
     arc = float(np.sum(np.hypot(*np.diff(tr.pos_mm, axis=0).T)))
     return {"speed_mm_s": speed_mm_s, "mae_mm": float(d.mean()), "max_outside_mm": float(d.max()),
             "mean_speed_mm_s": arc / seconds, "trace": tr, "map": s.mrm}
+
+
+# -- IEVC variants: does each refinement beat the paper's Algorithm 1? -------------
+
+IEVC_VARIANTS = {
+    "paper": {"ievc_variant": "paper", "path_centerline": False},
+    "subcell": {"ievc_variant": "subcell", "path_centerline": False},
+    "subcell+centerline": {"ievc_variant": "subcell", "path_centerline": True},
+}
+
+
+def compare_ievc_variants(speed_mm_s: float = 50.0, laps_s: float = 10.0) -> dict:
+    """Powered Mode on the four Fig. 6 shapes with each IEVC variant: the
+    paper's MAE and the distance to the ideal curve."""
+    out = {}
+    for name, kw in IEVC_VARIANTS.items():
+        rows = {}
+        for s in ("lemniscate", "circle", "hand_closed", "hand_line"):
+            r = run_powered(s, speed_mm_s, laps_s, ControlParams(**kw))
+            rows[s] = {k: r[k] for k in ("mae_mm", "max_outside_mm", "ideal_mean_mm", "ideal_max_mm")}
+        out[name] = rows
+    return out

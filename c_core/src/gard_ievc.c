@@ -204,30 +204,32 @@ static int32_t walk_forward(const gard_ring_point_t *p, uint32_t n, const gard_v
     return -1;
 }
 
+/* Longest run (per side) that still counts as crossing a trajectory band;
+ * a longer one is an area, where there is no centre line to aim at. */
+#define CENTERLINE_MAX_RUN 16u
+
 /* Middle of the run of permitted ring points around index i (the arc where
  * the circle crosses a trajectory band): the circle meets the band's centre
- * line there. Each side is walked at most n/2 points. */
+ * line there. Returns i when the run is longer than CENTERLINE_MAX_RUN on a
+ * side (an area), so the cost is bounded by 2 * CENTERLINE_MAX_RUN lookups. */
 static uint32_t run_middle(const gard_ring_point_t *p, uint32_t n, const gard_view_t *view,
                            int32_t cx, int32_t cy, uint32_t i)
 {
-    uint32_t lo = 0;
-    uint32_t hi = 0;
-    while (lo < n / 2u) {
-        const uint32_t k = (i + n - lo - 1u) % n;
-        if (!gard_view_permitted(view, cx + p[k].dx, cy + p[k].dy)) {
-            break;
+    uint32_t side[2] = {0u, 0u};
+    for (uint32_t s = 0; s < 2u; s++) {
+        while (side[s] <= CENTERLINE_MAX_RUN && side[s] < n / 2u) {
+            const uint32_t k = s == 0u ? (i + n - side[s] - 1u) % n : (i + side[s] + 1u) % n;
+            if (!gard_view_permitted(view, cx + p[k].dx, cy + p[k].dy)) {
+                break;
+            }
+            side[s]++;
         }
-        lo++;
-    }
-    while (hi < n / 2u) {
-        const uint32_t k = (i + hi + 1u) % n;
-        if (!gard_view_permitted(view, cx + p[k].dx, cy + p[k].dy)) {
-            break;
+        if (side[s] > CENTERLINE_MAX_RUN) {
+            return i;
         }
-        hi++;
     }
     /* The middle of [i - lo, i + hi]. */
-    const int32_t off = ((int32_t)hi - (int32_t)lo) / 2;
+    const int32_t off = ((int32_t)side[1] - (int32_t)side[0]) / 2;
     return (uint32_t)(((int32_t)i + (int32_t)n + off) % (int32_t)n);
 }
 

@@ -37,8 +37,9 @@
  *    and the guided point) aims at the middle of the run of permitted ring
  *    points around the best candidate, where the circle crosses the band's
  *    centre line, instead of the band's edge; it falls back to the best
- *    candidate when the middle is not ahead. Off for free motion (an area's
- *    run is the whole forward half).
+ *    candidate when the middle is not ahead, and when the run is longer than
+ *    16 ring points on a side (an area, not a band; this also bounds the
+ *    cost). Off for free motion.
  *
  * Memory: the ring cache (circleMap of Algorithm 4 for every radius) lives
  * in caller memory, gard_ring_cache_points() entries. No allocation.
