@@ -191,6 +191,11 @@ gard_fw_status_t gard_fw_cia402_command(gard_fw_cia402_t *m, uint8_t axis,
  * controlword goes out); clears its EMCY latch now. EINVAL on NULL/axis. */
 gard_fw_status_t gard_fw_cia402_fault_reset(gard_fw_cia402_t *m, uint8_t axis);
 
+/* Forget the EMCY latch of drive `axis` (the operator acknowledged it; a
+ * drive still in FAULT still shows it in its statusword). EINVAL on
+ * NULL/axis. */
+gard_fw_status_t gard_fw_cia402_clear_emcy(gard_fw_cia402_t *m, uint8_t axis);
+
 /* The frames of one tick, in this order: configuration (NMT/SDO/abort),
  * RPDO1 of each drive (phase STARTING or OPERATIONAL), SYNC, our heartbeat
  * (boot-up on the first call, then every own_heartbeat_ms). Returns the

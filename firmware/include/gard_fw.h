@@ -24,7 +24,7 @@
  * Threading: gard_fw_tick, gard_fw_poll and every command must be called
  * from one execution context (e.g. a super-loop that runs the tick when a
  * timer flag is set), never concurrently. A re-entered tick is refused and
- * latched as TICK_OVERRUN.
+ * latched as TICK_OVERRUN by the next tick.
  *
  * Memory: gard_fw_t is caller-owned (about 2.5 KB, no heap); it keeps a
  * pointer to the hal and, if given, to the telemetry ring buffer.
@@ -127,7 +127,8 @@ typedef struct gard_fw {
     uint32_t tick_gap_us;
     uint32_t last_duration_us;
     bool in_tick;
-    uint32_t reentries;
+    uint32_t reentries;      /* refused re-entries of the tick            */
+    uint32_t reentries_seen; /* value the supervisor last looked at       */
     /* measurements */
     float raw_mm[GARD_FW_AXES];
     float pos_mm[GARD_FW_AXES];

@@ -336,6 +336,15 @@ gard_fw_status_t gard_fw_cia402_fault_reset(gard_fw_cia402_t *m, uint8_t axis)
     return GARD_FW_OK;
 }
 
+gard_fw_status_t gard_fw_cia402_clear_emcy(gard_fw_cia402_t *m, uint8_t axis)
+{
+    if (m == NULL || axis >= GARD_FW_AXES) {
+        return GARD_FW_EINVAL;
+    }
+    m->drive[axis].emcy_active = false;
+    return GARD_FW_OK;
+}
+
 gard_fw_cia402_state_t gard_fw_cia402_state(const gard_fw_cia402_t *m, uint8_t axis)
 {
     if (m == NULL || axis >= GARD_FW_AXES || !m->drive[axis].tpdo1_seen) {

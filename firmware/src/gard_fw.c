@@ -275,7 +275,11 @@ static void supervise(gard_fw_t *fw, uint64_t now_us)
     in.can_bus_off = fw->hal->can_status != NULL &&
                      (fw->hal->can_status(fw->hal->ctx) & GARD_HAL_CAN_BUS_OFF) != 0u;
     in.tick_gap_us = fw->tick_gap_us;
-    in.tick_duration_us = fw->last_duration_us;
+    /* a tick re-entered (from an interrupt) since the last check counts as
+     * an overrun: it was handled in this tick's supervisor like the rest */
+    in.tick_duration_us = (fw->reentries != fw->reentries_seen) ? UINT32_MAX
+                                                                 : fw->last_duration_us;
+    fw->reentries_seen = fw->reentries;
     if (gard_fw_safety_update(&fw->safety, &in, &added) != GARD_FW_OK) {
         /* a non-finite measurement: nothing downstream can be trusted */
         raise_fault(fw, GARD_FW_FAULT_MOTION, now_us);
@@ -528,7 +532,6 @@ gard_fw_status_t gard_fw_tick(gard_fw_t *fw)
     float v_req[GARD_FW_AXES];
     gard_fw_drive_request_t req;
     uint64_t now;
-    uint32_t reentries;
     int32_t n, k;
     uint8_t i;
     if (fw == NULL || fw->hal == NULL) {
@@ -539,7 +542,6 @@ gard_fw_status_t gard_fw_tick(gard_fw_t *fw)
         return GARD_FW_ESTATE;
     }
     fw->in_tick = true;
-    reentries = fw->reentries;
     h = fw->hal;
     now = h->now_us(h->ctx);
     fw->tick_gap_us = (fw->tick_count == 0u) ? 0u : gard_fw_elapsed_us(now, fw->last_tick_us);
@@ -592,9 +594,6 @@ gard_fw_status_t gard_fw_tick(gard_fw_t *fw)
     /* 7. telemetry, timing, watchdog */
     record(fw, now);
     fw->last_duration_us = gard_fw_elapsed_us(h->now_us(h->ctx), now);
-    if (fw->reentries != reentries) {
-        raise_fault(fw, GARD_FW_FAULT_TICK_OVERRUN, now);
-    }
     fw->tick_count++;
     h->watchdog_kick(h->ctx);
     fw->in_tick = false;
@@ -714,9 +713,7 @@ gard_fw_status_t gard_fw_reset_fault(gard_fw_t *fw)
     }
     now = fw->hal->now_us(fw->hal->ctx);
     for (i = 0u; i < GARD_FW_AXES; i++) {
-        if (fw->can.drive[i].emcy_active) {
-            (void)gard_fw_cia402_fault_reset(&fw->can, i); /* clears the EMCY latch */
-        }
+        (void)gard_fw_cia402_clear_emcy(&fw->can, i);
         drive_reset = drive_reset || drive_faulted(fw, i);
     }
     if (drive_reset) {

@@ -38,7 +38,17 @@ static void ads_new_data(fake_ads_t *a)
     a->ready = true;
     a->in_word = true;
     a->edges = 0;
-    a->word = (uint32_t)a->code & 0xFFFFFFu;
+    /* an input beyond full scale clips exactly, noise or not */
+    int32_t c = (a->code >= 0x7FFFFF || a->code <= -0x800000)
+                    ? a->code
+                    : a->code + ((int32_t)(a->conversions % 3u) - 1) * a->noise;
+    a->conversions++;
+    if (c > 0x7FFFFF) {
+        c = 0x7FFFFF;
+    } else if (c < -0x800000) {
+        c = -0x800000;
+    }
+    a->word = (uint32_t)c & 0xFFFFFFu;
     a->dout = 0u;
 }
 
@@ -281,6 +291,9 @@ static void drive_sync(fake_hal_t *f, fake_drive_t *d)
             dv = -d->accel * dt;
         }
         d->vel += dv;
+        if (d->runaway != 0.0) {
+            d->vel = d->runaway;
+        }
         if (d->st != FAKE_ST_OE && d->st != FAKE_ST_QSA && d->st != FAKE_ST_SO) {
             d->vel = 0.0; /* power stage off: the non-back-drivable screw stops */
         }
@@ -454,6 +467,9 @@ static int32_t f_can_send(void *ctx, const gard_hal_can_frame_t *fr)
 {
     fake_hal_t *f = (fake_hal_t *)ctx;
     int i;
+    if (f->on_send != NULL) {
+        f->on_send(f, fr);
+    }
     if (f->send_result != 1) {
         return f->send_result;
     }

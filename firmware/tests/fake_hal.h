@@ -20,12 +20,14 @@
 
 #include "gard_hal.h"
 
-#define FAKE_TX_LOG 1024
+#define FAKE_TX_LOG 8192
 #define FAKE_RX_CAP 512
 #define FAKE_OD_CAP 64
 
 typedef struct fake_ads {
     int32_t code;            /* what every following conversion outputs  */
+    int32_t noise;           /* + (n % 3 - 1) * noise on conversion n      */
+    uint32_t conversions;
     uint32_t settle_us;      /* power-up / wake to first data (52 000)   */
     uint32_t cal_us;         /* offset calibration time (103 000)        */
     bool never_ready;        /* fault: DRDY never goes low               */
@@ -92,6 +94,7 @@ typedef struct fake_drive {
     uint16_t emcy_code;
     bool emcy_sent;
     bool tpdo_mute;          /* stop sending TPDOs                        */
+    double runaway;          /* != 0: moves at this speed (counts/s) whatever is commanded */
     bool hb_mute;            /* stop sending heartbeats                   */
     /* home switch at axis position 0 (counts 0), hysteresis 0.05 mm */
     bool sw_on;
@@ -122,6 +125,9 @@ typedef struct fake_hal {
     int crit_depth;
     int crit_enters;
     int delays;
+    /* fault hooks: called from can_send before the frame is handled */
+    void (*on_send)(struct fake_hal *f, const gard_hal_can_frame_t *fr);
+    void *user;
 } fake_hal_t;
 
 void fake_hal_init(fake_hal_t *f);
