@@ -35,4 +35,12 @@ if(GARD_BUILD_TESTS)
     target_compile_options(gard_fw_test_${t} PRIVATE ${GARD_WARNINGS} ${GARD_FP_FLAGS})
     add_test(NAME firmware_${t} COMMAND gard_fw_test_${t})
   endforeach()
+
+  # gard_fw_status_t must stay numerically equal to c_core's gard_status_t
+  if(TARGET gard_core)
+    add_executable(gard_fw_test_status tests/test_status.c)
+    target_link_libraries(gard_fw_test_status PRIVATE gard_fw_fake gard_core)
+    target_compile_options(gard_fw_test_status PRIVATE ${GARD_WARNINGS} ${GARD_FP_FLAGS})
+    add_test(NAME firmware_status COMMAND gard_fw_test_status)
+  endif()
 endif()

@@ -33,7 +33,7 @@
  * clock), the same code stuck_code_limit times in a row. Saturation is a
  * flag on the sample.
  *
- * Memory: caller-owned gard_fw_ads1232_t (~300 bytes); keeps a pointer to
+ * Memory: caller-owned gard_fw_ads1232_t (400 bytes on Cortex-M4); keeps a pointer to
  * the hal. Time per poll: O(channels), at most 3 x 26 SCLK pulses.
  */
 #ifndef GARD_ADS1232_H

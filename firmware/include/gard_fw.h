@@ -26,7 +26,7 @@
  * timer flag is set), never concurrently. A re-entered tick is refused and
  * latched as TICK_OVERRUN by the next tick.
  *
- * Memory: gard_fw_t is caller-owned (about 2.5 KB, no heap); it keeps a
+ * Memory: gard_fw_t is caller-owned (1936 bytes on Cortex-M4, no heap); it keeps a
  * pointer to the hal and, if given, to the telemetry ring buffer.
  */
 #ifndef GARD_FW_H
