@@ -84,8 +84,8 @@ class FrameRule:
 class CanPort:
     """One node's connection to the bus: a transmit FIFO and either handlers or a receive queue.
 
-    Callback ports (emulated devices) register ``handlers[can_id] = fn(data)``;
-    only those identifiers reach them.  Queue ports (the firmware's CAN
+    Callback ports (emulated devices) register handlers with :meth:`on` /
+    :meth:`set_handlers`; only those identifiers reach them.  Queue ports (the firmware's CAN
     controller) receive every frame into a bounded FIFO read by :meth:`recv`.
     """
 
@@ -103,9 +103,21 @@ class CanPort:
         self.bus_off = False
         self.tec = 0                 # transmit error counter
         self.rx_overflows = 0
-        self.tx_frames = 0
-        self.rx_frames = 0
-        self.deliver = self._deliver_queue if queue else self._deliver_handlers
+        self.deliver = self._deliver_queue if queue else self._deliver_catch_all
+
+    def set_handlers(self, handlers: Dict[int, Callable[[bytes], None]]) -> None:
+        """Replace this port's receive handlers (its acceptance filter)."""
+        self.handlers = dict(handlers)
+        self.bus.reroute()
+
+    def on(self, can_id: int, fn: Callable[[bytes], None]) -> None:
+        self.handlers[can_id] = fn
+        self.bus.reroute()
+
+    def set_catch_all(self, fn: Optional[Callable[[int, bytes], None]]) -> None:
+        """``fn(can_id, data)`` for every frame no handler of this port takes."""
+        self.catch_all = fn
+        self.bus.reroute()
 
     def send(self, can_id: int, data: bytes) -> int:
         """Queue a frame: 1 queued, 0 no space in the transmit FIFO, -1 bus-off or silent."""
@@ -136,12 +148,8 @@ class CanPort:
             return
         self.rx.append((can_id, data))
 
-    def _deliver_handlers(self, can_id: int, data: bytes) -> None:
-        h = self.handlers.get(can_id)
-        if h is not None:
-            self.rx_frames += 1
-            h(data)
-        elif self.catch_all is not None:
+    def _deliver_catch_all(self, can_id: int, data: bytes) -> None:
+        if can_id not in self.handlers:          # handled ids were routed by the bus already
             self.catch_all(can_id, data)
 
 
@@ -156,7 +164,8 @@ class CanBus:
         self._bit_us = 1e6 / bitrate
         self._frame_us = [int(round(frame_bits(n) * self._bit_us)) for n in range(9)]
         self.ports: List[CanPort] = []
-        self._others: Dict[CanPort, List[CanPort]] = {}
+        self._sinks: List[CanPort] = []                        # queue and catch-all ports: every frame
+        self._routes: Dict[int, List[Tuple[CanPort, Callable[[bytes], None]]]] = {}
         self._busy = False
         self._current: Optional[Tuple[int, bytes, CanPort]] = None
         self.rules: List[FrameRule] = []
@@ -170,8 +179,17 @@ class CanBus:
     def port(self, name: str, queue: bool = False, rx_depth: int = 256, tx_depth: int = 64) -> CanPort:
         p = CanPort(self, name, queue, rx_depth, tx_depth)
         self.ports.append(p)
-        self._others = {a: [b for b in self.ports if b is not a] for a in self.ports}
+        self.reroute()
         return p
+
+    def reroute(self) -> None:
+        """Rebuild the acceptance table after a port's handlers changed (emulated hardware filters)."""
+        routes: Dict[int, List[Tuple[CanPort, Callable[[bytes], None]]]] = {}
+        for p in self.ports:
+            for cid, fn in p.handlers.items():
+                routes.setdefault(cid, []).append((p, fn))
+        self._routes = routes
+        self._sinks = [p for p in self.ports if p.is_queue or p.catch_all is not None]
 
     def add_monitor(self, fn: Callable[[int, int, bytes, str], None]) -> None:
         """``fn(t_us, can_id, data, sender_name)`` for every frame that completes on the wire."""
@@ -210,6 +228,7 @@ class CanBus:
     def _on_complete(self) -> None:
         clock = self.clock
         frame_us = self._frame_us
+        ports = self.ports
         while True:
             cid, data, sender = self._current
             self.busy_us += frame_us[len(data)]
@@ -217,21 +236,36 @@ class CanBus:
                 data = self._apply_wire_rules(sender, cid, data)
             if data is not None:
                 self.frames += 1
-                sender.tx_frames += 1
                 if sender.tec:
                     sender.tec -= 1
-                for m in self.monitors:
-                    m(clock._now, cid, data, sender.name)
-                for p in self._others[sender]:
-                    if p.enabled:
+                if self.monitors:
+                    for m in self.monitors:
+                        m(clock._now, cid, data, sender.name)
+                for p in self._sinks:
+                    if p is not sender and p.enabled:
                         p.deliver(cid, data)
-            nxt = self._pick()
-            if nxt is None:
+                route = self._routes.get(cid)          # re-read: a handler may have rerouted
+                if route is not None:
+                    for p, fn in route:
+                        if p is not sender and p.enabled:
+                            fn(data)
+            # arbitration for the next frame (inline _pick: this loop is the bus's hot path)
+            best = None
+            best_id = 0x800
+            for p in ports:
+                tx = p.tx
+                if tx and p.enabled and not p.bus_off:
+                    c = tx[0][0]
+                    if c < best_id:
+                        best_id = c
+                        best = p
+            if best is None:
                 self._busy = False
                 self._current = None
                 return
-            self._current = nxt
-            t_done = clock._now + frame_us[len(nxt[1])]
+            c, d = best.tx.popleft()
+            self._current = (c, d, best)
+            t_done = clock._now + frame_us[len(d)]
             if not clock.advance_inline(t_done):
                 clock.call_at(t_done, self._on_complete)
                 return
@@ -321,7 +355,7 @@ class PythonCanBridge:
         self.channel = channel
         self.vbus = can.Bus(interface="virtual", channel=channel, receive_own_messages=False)
         self.port = bus.port(f"python-can:{channel}", queue=False, tx_depth=1024)
-        self.port.catch_all = self._out
+        self.port.set_catch_all(self._out)
         self.connected = True
         self.dropped_remote = 0
         self._poll = bus.clock.call_every(poll_us, self._poll_in)

@@ -102,7 +102,8 @@ class _Pdo:
     """One PDO channel: communication and mapping parameters, compiled for the fast path."""
 
     __slots__ = ("n", "tx", "cob", "ttype", "inhibit", "event_ms", "sync_start", "maps", "count",
-                 "struct", "entries", "pending", "sync_count", "last", "timer", "nbytes")
+                 "struct", "entries", "pending", "sync_count", "last", "timer", "nbytes", "sample",
+                 "apply")
 
     def __init__(self, n: int, tx: bool, cob: int, ttype: int, maps: List[int]):
         self.n, self.tx, self.cob, self.ttype = n, tx, cob, ttype
@@ -118,6 +119,8 @@ class _Pdo:
         self.last: Optional[bytes] = None
         self.timer = None
         self.nbytes = 0
+        self.sample: Callable[[], bytes] = bytes
+        self.apply: Callable[[bytes], None] = lambda data: None
 
     @property
     def valid(self) -> bool:
@@ -131,11 +134,43 @@ class _Pdo:
 _FMT = {INTEGER8: "b", INTEGER16: "h", INTEGER32: "i", UNSIGNED8: "B", UNSIGNED16: "H", UNSIGNED32: "I"}
 
 
+def _pdo_codec(st: struct.Struct, entries: List[Entry]) -> Tuple[Callable[[], bytes], Callable[[bytes], None]]:
+    """Closures packing a TPDO from its entries and applying an RPDO to them (the per-SYNC fast path)."""
+    getters = [e.getter if e.getter is not None else (lambda e=e: e.value) for e in entries]
+    pack = st.pack
+    if len(getters) == 1:
+        g0 = getters[0]
+
+        def sample() -> bytes:
+            return pack(g0())
+    elif len(getters) == 2:
+        g0, g1 = getters
+
+        def sample() -> bytes:
+            return pack(g0(), g1())
+    else:
+        def sample() -> bytes:
+            return pack(*[g() for g in getters])
+
+    unpack = st.unpack_from
+    pairs = list(zip(entries, [e.setter for e in entries]))
+
+    def apply(data: bytes) -> None:
+        for (e, setter), v in zip(pairs, unpack(data)):
+            if setter is not None:
+                try:
+                    setter(v)
+                except SdoAbort:
+                    continue             # e.g. an unsupported mode: ignored, as over SDO
+            e.value = v
+    return sample, apply
+
+
 class Drive:
     """CiA 402 velocity drive on ``bus`` moving ``axis``, homing on ``switch``."""
 
     def __init__(self, clock: Clock, bus: CanBus, node_id: int, axis: Axis, switch: LimitSwitch,
-                 config: Optional[DriveConfig] = None, controller_id: int = contract.NODE_CONTROLLER):
+                 config: Optional[DriveConfig] = None):
         if not 1 <= node_id <= 127:
             raise ValueError(f"node id must be 1..127, got {node_id}")
         self.clock = clock
@@ -144,7 +179,6 @@ class Drive:
         self.switch = switch
         self.config = c = config or DriveConfig()
         self.port = bus.port(f"drive{node_id}")
-        self._controller_id = controller_id
 
         cpr = axis.config.counts_per_rev
         self.vmax = c.max_speed_rev_s * cpr
@@ -248,7 +282,7 @@ class Drive:
                     sw |= 0x1400
                 elif h == "error":
                     sw |= 0x2000 | (0x0400 if self._v == 0.0 else 0)
-                elif h == "halted" or (h == "idle"):
+                elif h in ("halted", "idle"):          # interrupted or not started
                     sw |= 0x0400 if self._v == 0.0 else 0
             else:
                 tgt = 0 if (self._cw & 0x100 and m == MODE_PV) else self._clamped_target()
@@ -483,11 +517,11 @@ class Drive:
         p.entries = entries
         p.struct = st
         p.nbytes = st.size
+        p.sample, p.apply = _pdo_codec(st, entries)
 
     def _wire(self) -> None:
-        """Rebuild the receive handler table from the current COB-IDs."""
-        h = self.port.handlers
-        h.clear()
+        """Rebuild the receive handler table from the current COB-IDs and NMT state."""
+        h: Dict[int, Callable[[bytes], None]] = {}
         nid = self.node_id
         h[contract.COB_NMT] = self._on_nmt
         self._sync_tpdos = [p for p in self._tpdos if p.valid and p.count and p.ttype <= 240]
@@ -504,6 +538,7 @@ class Drive:
             node = (v >> 16) & 0x7F
             if node and v & 0xFFFF:
                 h[contract.COB_HEARTBEAT + node] = (lambda data, node=node: self._on_heartbeat(node, data))
+        self.port.set_handlers(h)
 
     # ------------------------------------------------------------------ NMT
     def _boot(self) -> None:
@@ -645,7 +680,7 @@ class Drive:
         send = self.port.send
         for p in self._sync_tpdos:
             if p.ttype == 0:
-                payload = p.struct.pack(*[e.get() for e in p.entries])
+                payload = p.sample()
                 if payload != p.last:
                     p.last = payload
                     send(p.cob & 0x7FF, payload)
@@ -653,7 +688,7 @@ class Drive:
                 p.sync_count += 1
                 if p.sync_count >= p.ttype:
                     p.sync_count = 0
-                    send(p.cob & 0x7FF, p.struct.pack(*[e.get() for e in p.entries]))
+                    send(p.cob & 0x7FF, p.sample())
         for p in self._sync_rpdos:
             if p.pending is not None:
                 data, p.pending = p.pending, None
@@ -670,15 +705,9 @@ class Drive:
             self._advance(self.clock.now_us)
             self._apply_rpdo(p, data)
 
-    def _apply_rpdo(self, p: _Pdo, data: bytes) -> None:
-        vals = p.struct.unpack_from(data)
-        for e, v in zip(p.entries, vals):
-            if e.setter is not None:
-                try:
-                    e.setter(v)
-                except SdoAbort:
-                    continue             # e.g. an unsupported mode: ignored, as over SDO
-            e.value = v
+    @staticmethod
+    def _apply_rpdo(p: _Pdo, data: bytes) -> None:
+        p.apply(data)
 
     def _reschedule_event_timer(self, p: _Pdo) -> None:
         if p.timer is not None:
@@ -690,7 +719,7 @@ class Drive:
     def _event_tpdo(self, p: _Pdo) -> None:
         if self.nmt == NMT_OP:
             self._advance(self.clock.now_us)
-            self.port.send(p.cob_id, p.struct.pack(*[e.get() for e in p.entries]))
+            self.port.send(p.cob_id, p.sample())
 
     def _statusword_changed(self) -> None:
         """Event-driven TPDOs (type 254/255) carrying the statusword go out on change."""
@@ -698,7 +727,7 @@ class Drive:
             return
         for p in self._tpdos:
             if p.valid and p.count and p.ttype >= 254 and any(e.index == 0x6041 for e in p.entries):
-                self.port.send(p.cob_id, p.struct.pack(*[e.get() for e in p.entries]))
+                self.port.send(p.cob_id, p.sample())
 
     # ------------------------------------------------------------------ EMCY
     def _error_register(self) -> int:

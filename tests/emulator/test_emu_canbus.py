@@ -49,7 +49,7 @@ def test_sender_does_not_receive_its_own_frame_and_handlers_filter_ids():
     c, b = _bus()
     got = []
     dev = b.port("dev")
-    dev.handlers[0x080] = got.append
+    dev.on(0x080, got.append)
     host = b.port("host", queue=True)
     host.send(0x080, b"")
     host.send(0x123, b"\x01")
@@ -123,7 +123,7 @@ def test_python_can_bridge_both_directions():
     c, b = _bus()
     dev = b.port("dev")
     seen = []
-    dev.handlers[0x601] = lambda data: (seen.append(data), dev.send(0x581, data[::-1]))
+    dev.on(0x601, lambda data: (seen.append(data), dev.send(0x581, data[::-1])))
     bridge = b.attach_python_can("gard-test-bridge", poll_us=100)
     peer = can.Bus(interface="virtual", channel="gard-test-bridge")
     try:
