@@ -48,7 +48,8 @@ extern "C" {
 #define GARD_CO_ABORT_TIMEOUT 0x05040000u     /* SDO protocol timed out      */
 #define GARD_CO_ABORT_BAD_COMMAND 0x05040001u /* command specifier invalid   */
 
-/* Little-endian access to frame bytes; `p` must hold 2 or 4 bytes. */
+/* Little-endian access to frame bytes; `p` must hold 2 or 4 bytes. A NULL
+ * `p` reads as 0 and is not written. */
 uint16_t gard_co_get_u16(const uint8_t *p);
 uint32_t gard_co_get_u32(const uint8_t *p);
 void gard_co_put_u16(uint8_t *p, uint16_t v);

@@ -5,23 +5,35 @@
 
 uint16_t gard_co_get_u16(const uint8_t *p)
 {
+    if (p == NULL) {
+        return 0u;
+    }
     return (uint16_t)((uint16_t)p[0] | (uint16_t)((uint16_t)p[1] << 8));
 }
 
 uint32_t gard_co_get_u32(const uint8_t *p)
 {
+    if (p == NULL) {
+        return 0u;
+    }
     return (uint32_t)p[0] | ((uint32_t)p[1] << 8) | ((uint32_t)p[2] << 16) |
            ((uint32_t)p[3] << 24);
 }
 
 void gard_co_put_u16(uint8_t *p, uint16_t v)
 {
+    if (p == NULL) {
+        return;
+    }
     p[0] = (uint8_t)(v & 0xFFu);
     p[1] = (uint8_t)(v >> 8);
 }
 
 void gard_co_put_u32(uint8_t *p, uint32_t v)
 {
+    if (p == NULL) {
+        return;
+    }
     p[0] = (uint8_t)(v & 0xFFu);
     p[1] = (uint8_t)((v >> 8) & 0xFFu);
     p[2] = (uint8_t)((v >> 16) & 0xFFu);

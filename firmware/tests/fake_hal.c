@@ -207,7 +207,8 @@ static void drive_fault(fake_hal_t *f, fake_drive_t *d)
 static void drive_apply_cw(fake_drive_t *d, uint16_t cw, uint16_t prev_cw)
 {
     if (d->st == FAKE_ST_FAULT) {
-        if ((cw & 0x80u) != 0u && (prev_cw & 0x80u) == 0u && !d->fault_persists) {
+        if ((cw & 0x80u) != 0u && (prev_cw & 0x80u) == 0u && !d->fault_persists &&
+            !(d->undervoltage_fault && !d->powered)) {
             d->fault = false;
             d->emcy_sent = false;
             d->st = FAKE_ST_SOD;
@@ -276,10 +277,19 @@ static void drive_sync(fake_hal_t *f, fake_drive_t *d)
     if (d->fault && d->st != FAKE_ST_FAULT) {
         drive_fault(f, d);
     }
+    d->powered = f->pin[GARD_HAL_PIN_DRIVE_ENABLE] != 0u;
     drive_apply_cw(d, d->cw, prev_cw);
     if (!f->pin[GARD_HAL_PIN_DRIVE_ENABLE] &&
         (d->st == FAKE_ST_SO || d->st == FAKE_ST_OE || d->st == FAKE_ST_QSA)) {
-        d->st = FAKE_ST_SOD; /* no DC bus: power stage off */
+        if (d->undervoltage_fault) {
+            uint16_t code = d->emcy_code;
+            d->emcy_code = 0x3120u; /* undervoltage */
+            d->emcy_sent = false;
+            drive_fault(f, d);
+            d->emcy_code = code;
+        } else {
+            d->st = FAKE_ST_SOD; /* no DC bus: power stage off */
+        }
     }
     /* motion: ramp toward the target (0 unless enabled), 1 ms Euler */
     goal = (d->st == FAKE_ST_OE) ? (double)d->target : 0.0;

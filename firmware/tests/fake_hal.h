@@ -73,6 +73,7 @@ typedef struct fake_drive {
     uint8_t nmt;             /* 0x7F, 0x05, 0x04                          */
     int st;                  /* FAKE_ST_*                                 */
     uint16_t sw;
+    bool powered;            /* DRIVE_ENABLE seen at the last SYNC        */
     uint16_t cw;             /* applied at SYNC                          */
     int32_t target;          /* applied at SYNC                          */
     uint16_t rx_cw;
@@ -91,6 +92,8 @@ typedef struct fake_drive {
     bool sdo_mute;           /* never answer SDO                          */
     bool fault;              /* fault condition present                   */
     bool fault_persists;     /* fault reset does not clear it             */
+    bool undervoltage_fault; /* losing DRIVE_ENABLE while switched on faults,
+                                and the fault clears only with power back */
     uint16_t emcy_code;
     bool emcy_sent;
     bool tpdo_mute;          /* stop sending TPDOs                        */

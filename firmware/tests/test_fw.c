@@ -328,6 +328,33 @@ static void test_estop_and_reset_outside_stop(void)
     recover_to_ready();
 }
 
+static void test_stop_with_undervoltage_faults(void)
+{
+    int k;
+    boot_to_ready();
+    F.drive[0].undervoltage_fault = true;
+    F.drive[1].undervoltage_fault = true;
+    jog_running(20.0f, -2.0f);
+    CHECK_EQ(gard_fw_estop(&FW), GARD_FW_OK);
+    ticks(5);
+    /* cutting the power stage faulted both drives: latched, but not the root cause */
+    CHECK_EQ(FW.safety.first, GARD_FW_FAULT_EXTERNAL);
+    CHECK(FW.safety.latched & B(DRIVE_FAULT));
+    CHECK_EQ(gard_fw_cia402_state(&FW.can, 0u), GARD_FW_CIA402_FAULT);
+    CHECK_EQ(FW.can.drive[0].emcy_code, 0x3120);
+    /* the reset powers the stage with the drives disabled, resets them, resumes */
+    CHECK_EQ(gard_fw_reset_fault(&FW), GARD_FW_OK);
+    CHECK(FW.reset_pending);
+    for (k = 0; k < 100 && FW.state == GARD_FW_STATE_PROTECTIVE_STOP; k++) {
+        tick();
+        CHECK(FW.target_mm_s[0] == 0.0f && FW.target_mm_s[1] == 0.0f);
+    }
+    CHECK(k >= 20 && k <= 24); /* relay settling + one edge + the answer */
+    CHECK(until_state(GARD_FW_STATE_READY, 200) > 0);
+    CHECK(gard_fw_homed(&FW));
+    CHECK_EQ(FW.safety.latched, 0u);
+}
+
 static void test_force_limit(void)
 {
     int n;
@@ -711,6 +738,25 @@ static void test_adc_absent_at_boot(void)
     CHECK_EQ(gard_fw_reset_fault(&FW), GARD_FW_ESTATE);
 }
 
+static void test_poll_between_ticks(void)
+{
+    int k;
+    uint32_t seq;
+    boot_to_ready();
+    seq = FW.adc.ch[0].seq;
+    for (k = 0; k < 1000; k++) {
+        fake_advance(&F, 500u);
+        CHECK_EQ(gard_fw_poll(&FW), GARD_FW_OK);
+        CHECK_EQ(F.rx_n, 0); /* everything received was taken */
+        fake_advance(&F, 500u);
+        CHECK_EQ(gard_fw_tick(&FW), GARD_FW_OK);
+    }
+    CHECK_EQ(FW.state, GARD_FW_STATE_READY);
+    CHECK_EQ(FW.safety.latched, 0u);
+    CHECK_EQ(FW.adc.ch[0].seq - seq, 80u);
+    CHECK_EQ(gard_fw_poll(NULL), GARD_FW_EINVAL);
+}
+
 static void test_telemetry_ring(void)
 {
     gard_fw_telemetry_t ring[8], r;
@@ -741,6 +787,7 @@ int main(void)
     RUN(test_jog_and_soft_limit);
     RUN(test_jog_dead_man);
     RUN(test_estop_and_reset_outside_stop);
+    RUN(test_stop_with_undervoltage_faults);
     RUN(test_force_limit);
     RUN(test_force_saturated);
     RUN(test_force_stale_and_sensor);
@@ -763,6 +810,7 @@ int main(void)
     RUN(test_drive_config_failure);
     RUN(test_drive_absent_at_boot);
     RUN(test_adc_absent_at_boot);
+    RUN(test_poll_between_ticks);
     RUN(test_telemetry_ring);
     return test_summary("fw");
 }
