@@ -4,6 +4,7 @@ project(gard C)
 # Host builds run the C tests under ctest; cross builds (cmake/arm-none-eabi.cmake)
 # build the libraries and firmware only.
 option(GARD_BUILD_TESTS "Build the C unit tests" ON)
+option(GARD_SANITIZE "Build everything with AddressSanitizer + UndefinedBehaviorSanitizer" OFF)
 
 set(CMAKE_C_STANDARD 99)
 set(CMAKE_C_STANDARD_REQUIRED ON)
@@ -18,6 +19,10 @@ set(GARD_FP_FLAGS -ffp-contract=off -fno-math-errno)
 
 if(CMAKE_CROSSCOMPILING)
   set(GARD_BUILD_TESTS OFF)
+endif()
+if(GARD_SANITIZE)
+  add_compile_options(-fsanitize=address,undefined -fno-sanitize-recover=all -fno-omit-frame-pointer -g)
+  add_link_options(-fsanitize=address,undefined)
 endif()
 if(GARD_BUILD_TESTS)
   enable_testing()

@@ -10,6 +10,13 @@ cmake -S . -B "$build" -DCMAKE_BUILD_TYPE=Release >/dev/null
 cmake --build "$build" -j2
 ctest --test-dir "$build" --output-on-failure
 
+# The same C tests under AddressSanitizer + UndefinedBehaviorSanitizer.
+cmake -S . -B build/sanitize -DCMAKE_BUILD_TYPE=Debug -DGARD_SANITIZE=ON >/dev/null
+cmake --build build/sanitize -j2
+ctest --test-dir build/sanitize --output-on-failure
+
+bash scripts/analyze.sh
+
 cmake -S . -B build/stm32f405 -DCMAKE_TOOLCHAIN_FILE=cmake/arm-none-eabi.cmake \
   -DCMAKE_BUILD_TYPE=MinSizeRel >/dev/null
 cmake --build build/stm32f405 -j2

@@ -25,10 +25,10 @@ size_t gard_grid_index_len(uint32_t width, uint32_t height)
 size_t gard_grid_tile_bytes(uint32_t bits)
 {
     if (bits == 1u) {
-        return GARD_TILE * GARD_TILE / 8u;
+        return (size_t)GARD_TILE * GARD_TILE / 8u;
     }
     if (bits == 8u) {
-        return GARD_TILE * GARD_TILE;
+        return (size_t)GARD_TILE * GARD_TILE;
     }
     return 0u;
 }
@@ -210,6 +210,10 @@ static void band_tile_range(const band_t *b, uint32_t *t0, uint32_t *t1)
             hi = b->x1[r] > hi ? b->x1[r] : hi;
         }
     }
+    if (hi <= lo) {
+        *t0 = *t1 = 0u;
+        return;
+    }
     *t0 = (uint32_t)lo >> GARD_TILE_SHIFT;
     *t1 = ((uint32_t)(hi - 1) >> GARD_TILE_SHIFT) + 1u;
 }
@@ -223,6 +227,8 @@ static void paint_tile_rows(gard_grid_t *g, uint8_t *t, const band_t *b,
         int32_t e = b->x1[r] - cx0;
         a = a < 0 ? 0 : a;
         e = e > GARD_TILE ? GARD_TILE : e;
+        /* cppcheck 2.10 misjudges the clamps above as making this always true. */
+        // cppcheck-suppress knownConditionTrueFalse
         if (e <= a) {
             continue;
         }
@@ -410,7 +416,7 @@ gard_status_t gard_grid_paint(gard_grid_t *g, gard_grid_shape_at_fn shape_at,
 
 static uint32_t packed_bit(const uint8_t *rows, size_t stride, uint32_t x, uint32_t y)
 {
-    return (rows[(size_t)y * stride + (x >> 3)] >> (x & 7u)) & 1u;
+    return ((uint32_t)rows[(size_t)y * stride + (x >> 3)] >> (x & 7u)) & 1u;
 }
 
 /* The 32 bits of one tile row from packed input, zero beyond the grid edge. */
@@ -432,6 +438,8 @@ static int packed_tile_uniform(const gard_grid_t *g, const uint8_t *rows, size_t
     const uint32_t x0 = tx << GARD_TILE_SHIFT;
     const uint32_t y0 = ty << GARD_TILE_SHIFT;
     const uint32_t wbits = g->width - x0 < GARD_TILE ? g->width - x0 : GARD_TILE;
+    /* cppcheck 2.10 misjudges wbits as < 1 here (it is 1..32). */
+    // cppcheck-suppress knownConditionTrueFalse
     const uint32_t full = wbits == 32u ? 0xFFFFFFFFu : (1u << wbits) - 1u;
     int v = -1;
     for (uint32_t y = y0; y < y0 + GARD_TILE && y < g->height; y++) {
@@ -523,8 +531,11 @@ gard_status_t gard_grid_write_tile8(gard_grid_t *g, uint32_t tx, uint32_t ty,
     const uint32_t cw = w < GARD_TILE ? w : GARD_TILE;
     const uint32_t ch = h < GARD_TILE ? h : GARD_TILE;
     int uniform = 1;
+    /* cppcheck 2.10 misjudges ch and cw as < 1 here (they are 1..32). */
+    // cppcheck-suppress knownConditionTrueFalse
     for (uint32_t r = 0; r < ch && uniform; r++) {
         const uint8_t *row = cells + (size_t)r * stride;
+        // cppcheck-suppress knownConditionTrueFalse
         for (uint32_t c = 0; c < cw; c++) {
             if (row[c] != cells[0]) {
                 uniform = 0;

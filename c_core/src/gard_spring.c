@@ -50,7 +50,7 @@ static size_t scratch_for(const gard_spring_field_t *f, size_t k, size_t j)
     const size_t m = (size_t)margin(f);
     const size_t w = GARD_TILE * k + 2u * m;
     const size_t h = GARD_TILE * j + 2u * m;
-    size_t n = 4u * w + 2u * w * h + 2u * w * h + GARD_TILE * GARD_TILE * k * j;
+    size_t n = 4u * w + 2u * w * h + 2u * w * h + (size_t)GARD_TILE * GARD_TILE * k * j;
     if (f->method == (uint32_t)GARD_SPRING_PAPER_CONV) {
         n += 2u * (w + 1u) * h + w * h;
     }
@@ -176,7 +176,7 @@ static void sample_row(const gard_map_t *map, uint32_t shift, int32_t fx0, int32
             run = (int32_t)g->width - x;
         }
         if (e >= GARD_GRID_UNIFORM) {
-            memset(row + i, e & 1u, (size_t)run);
+            memset(row + i, (int)(e & 1u), (size_t)run);
         } else {
             const uint32_t *rows = (const uint32_t *)(const void *)(g->pool + (size_t)e * g->tile_bytes);
             const uint32_t word = rows[my & (GARD_TILE - 1)] >> (x & (GARD_TILE - 1));
@@ -323,6 +323,9 @@ static void build_run(const gard_spring_field_t *f, const gard_map_t *map, uint3
     }
     /* Paper: expanded map E = (distance <= rk) over the run +- rk, then
      * 1 - (E conv disc) / |disc| from row prefix sums of E. */
+    if (s->pre == NULL) {
+        return; /* scratch was split for the other method: not reachable */
+    }
     const int32_t rk = kernel_radius(f);
     const int32_t ew = ow + 2 * rk;
     const int32_t eh = oh + 2 * rk;
