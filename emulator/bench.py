@@ -9,13 +9,19 @@ reads, heartbeat) with no control computation, so the figure is the
 emulator's own cost.  Pass ``master_factory`` to measure another
 controller, e.g. the pure-Python test master in tests/emulator/master.py.
 
-Run ``python -m emulator.bench`` for a JSON report.
+Run ``python -m emulator.bench`` for a JSON report; ``--master
+tests/emulator/emu_master.py:bench_master`` adds the figure for the rig driven
+by the pure-Python test master.
 """
 
 from __future__ import annotations
 
+import argparse
+import importlib.util
 import json
 import math
+import os
+import sys
 import struct
 import time
 from typing import Callable, Dict, Optional
@@ -160,13 +166,42 @@ def frame_costs_us(n: int = 20000) -> Dict[str, float]:
     return out
 
 
-def report(emulated_s: float = 10.0) -> Dict[str, float]:
+def load_factory(spec: str) -> Callable[[Rig], object]:
+    """``"path/to/file.py:name"`` -> the callable ``name`` defined in that file."""
+    path, _, name = spec.rpartition(":")
+    if not path or not name:
+        raise ValueError(f"master spec must be 'file.py:callable', got {spec!r}")
+    sys.path.insert(0, os.path.dirname(os.path.abspath(path)))
+    mod_spec = importlib.util.spec_from_file_location("_bench_master", path)
+    if mod_spec is None or mod_spec.loader is None:
+        raise ValueError(f"cannot load {path!r}")
+    mod = importlib.util.module_from_spec(mod_spec)
+    mod_spec.loader.exec_module(mod)
+    try:
+        return getattr(mod, name)
+    except AttributeError:
+        raise ValueError(f"{path!r} defines no {name!r}") from None
+
+
+def report(emulated_s: float = 10.0, master: Optional[str] = None) -> Dict[str, float]:
     res = dict(frame_costs_us())
     rtf = realtime_factor(emulated_s)
     res["rig_realtime_factor_reference_traffic"] = rtf
-    res["rig_us_per_emulated_ms"] = 1000.0 / rtf
+    res["rig_us_per_emulated_ms_reference_traffic"] = 1000.0 / rtf
+    if master:
+        rtf = realtime_factor(emulated_s, master_factory=load_factory(master))
+        res["rig_realtime_factor_master"] = rtf
+        res["rig_us_per_emulated_ms_master"] = 1000.0 / rtf
     return res
 
 
+def main(argv=None) -> None:
+    ap = argparse.ArgumentParser(prog="python -m emulator.bench", description=__doc__.splitlines()[0])
+    ap.add_argument("--seconds", type=float, default=10.0, help="emulated seconds per measurement")
+    ap.add_argument("--master", help="also measure a controller: 'file.py:factory' taking the rig")
+    args = ap.parse_args(argv)
+    print(json.dumps(report(args.seconds, args.master), indent=2))
+
+
 if __name__ == "__main__":
-    print(json.dumps(report(), indent=2))
+    main()

@@ -13,7 +13,8 @@ from __future__ import annotations
 
 import struct
 from collections import deque
-from typing import Dict, List, Optional, Tuple
+import math
+from typing import Callable, Dict, List, Optional, Tuple
 
 from emulator import contract as C
 
@@ -151,8 +152,10 @@ class PythonMaster:
     NODES = (C.NODE_X, C.NODE_Y)
 
     def __init__(self, hal, adc_channels=("x", "y", "z"), heartbeat_ms: int = 100,
-                 consumer_timeout_ms: int = 300):
+                 consumer_timeout_ms: int = 300,
+                 velocity_fn: Optional[Callable[[float], Tuple[float, float]]] = None):
         self.hal = hal
+        self.velocity_fn = velocity_fn
         self.heartbeat_ms = heartbeat_ms
         self.consumer_timeout_ms = consumer_timeout_ms
         self.phase = "wait_boot"
@@ -233,6 +236,8 @@ class PythonMaster:
             s.service()
         if self.phase in ("enable", "run"):
             h.can_send(C.COB_SYNC, b"")
+            if self.phase == "run" and self.velocity_fn is not None:
+                self.command_mm_s["x"], self.command_mm_s["y"] = self.velocity_fn(now * 1e-6)
             for node, axis in ((C.NODE_X, "x"), (C.NODE_Y, "y")):
                 hm = self.homing[axis]
                 if hm.state not in ("idle", "homed", "alarm"):
@@ -312,3 +317,8 @@ class PythonMaster:
             else:
                 self.adc_state[k] = "running"
                 self.adc_codes[k].append(self.read_word(k))
+
+
+def bench_master(hal) -> PythonMaster:
+    """The test master moving the handle on a circle at 20 mm/s (for ``emulator.bench --master``)."""
+    return PythonMaster(hal, velocity_fn=lambda t: (20.0 * math.cos(0.25 * t), 20.0 * math.sin(0.25 * t)))

@@ -8,7 +8,7 @@ from emu_master import PythonMaster
 
 from emulator import Rig, RigConfig
 from emulator import contract as C
-from emulator.bench import ReferenceTraffic, frame_costs_us, realtime_factor
+from emulator.bench import ReferenceTraffic, frame_costs_us, load_factory, realtime_factor
 from emulator.faults import LimitStuck
 from emulator.patient import ConstantForce, ForceNoise, Schedule, SpringHand, circle
 
@@ -196,3 +196,15 @@ def test_reference_traffic_bench_moves_the_rig():
     assert realtime_factor(emulated_s=0.3, repeats=1, warmup_s=0.1) > 1.0
     costs = frame_costs_us(2000)
     assert costs["inprocess_send_deliver_recv_us"] < costs["python_can_virtual_send_recv_us"]
+
+
+def test_bench_loads_the_test_master_as_a_factory():
+    import os
+    factory = load_factory(os.path.join(os.path.dirname(__file__), "emu_master.py:bench_master"))
+    rig = Rig(RigConfig(seed=0))
+    m = factory(rig)
+    m.attach()
+    rig.run_for(2_000_000)
+    assert m.phase == "run" and rig.velocity_mm_s() != (0.0, 0.0)
+    with pytest.raises(ValueError, match="file.py:callable"):
+        load_factory("no-colon")
