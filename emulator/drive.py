@@ -45,7 +45,7 @@ from .od import (ABORT_NOT_MAPPABLE, ABORT_PDO_LENGTH, ABORT_UNSUPPORTED_ACCESS,
                  UNSIGNED32, VISIBLE_STRING, Entry, ObjectDictionary, SdoAbort)
 from .sdo import SdoServer
 
-__all__ = ["DriveConfig", "Drive", "NMT_STATES", "ERR_HEARTBEAT", "ERR_MOTOR_BLOCKED",
+__all__ = ["DriveConfig", "Drive", "NMT_STATES", "ERR_HEARTBEAT", "ERR_COMMUNICATION", "ERR_MOTOR_BLOCKED",
            "ERR_UNDERVOLTAGE", "ERR_OVERCURRENT", "ERR_PDO_LENGTH"]
 
 NMT_INIT, NMT_PREOP, NMT_OP, NMT_STOPPED = "INITIALISING", "PRE-OPERATIONAL", "OPERATIONAL", "STOPPED"
@@ -57,6 +57,7 @@ ERR_RESET = 0x0000
 ERR_OVERCURRENT = 0x2310
 ERR_UNDERVOLTAGE = 0x3220
 ERR_MOTOR_BLOCKED = 0x7121
+ERR_COMMUNICATION = 0x8100
 ERR_HEARTBEAT = 0x8130
 ERR_PDO_LENGTH = 0x8210
 
@@ -386,9 +387,9 @@ class Drive:
         od.var(0x60FD, "Digital inputs", UNSIGNED32, "ro", getter=self.digital_inputs, pdo=True)
         od.var(0x60FF, "Target velocity", INTEGER32, "rw", 0, pdo=True, setter=self._set_target)
         od.var(0x6502, "Supported drive modes", UNSIGNED32, "ro", (1 << 2) | (1 << 5) | (1 << 8))
-        for (index, _sub), e in od._entries.items():
-            if index in self._p:
-                self._p[index] = e.value
+        for e in od.entries():
+            if e.index in self._p and e.sub == 0:
+                self._p[e.index] = e.value
         return od
 
     def _param(self, index: int, check: Optional[Callable[[int], None]] = None) -> Callable[[int], None]:
@@ -584,8 +585,6 @@ class Drive:
             self.od.reset(0x6000, 0x9FFF)
             self._to_state_off(State.NOT_READY)
             self._mode = MODE_NONE
-            self._target = 0
-            self._cw = 0
             self._errors.clear()
             self._persistent_faults.clear()
         self.nmt = NMT_INIT
@@ -653,7 +652,7 @@ class Drive:
             return
         opt = self.od.entry(0x6007, 0).value
         if opt == 1:
-            self._raise_fault(ERR_HEARTBEAT)
+            self._raise_fault(ERR_COMMUNICATION)
         elif opt == 2:
             self._to_state_off(State.SWITCH_ON_DISABLED)
         elif opt == 3:

@@ -149,6 +149,9 @@ class ObjectDictionary:
             raise SdoAbort(ABORT_NO_SUBINDEX, f"0x{index:04X} has no sub-index {sub}")
         return e
 
+    def entries(self) -> List[Entry]:
+        return list(self._entries.values())
+
     def __contains__(self, key: Tuple[int, int]) -> bool:
         return key in self._entries
 

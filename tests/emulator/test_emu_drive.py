@@ -10,7 +10,7 @@ from hypothesis import strategies as st
 from emulator import Rig, RigConfig
 from emulator import contract as C
 from emulator.cia402 import Command, State, decode_controlword, next_state
-from emulator.drive import ERR_HEARTBEAT, ERR_MOTOR_BLOCKED, ERR_UNDERVOLTAGE
+from emulator.drive import ERR_COMMUNICATION, ERR_HEARTBEAT, ERR_MOTOR_BLOCKED, ERR_UNDERVOLTAGE
 
 N = C.NODE_X
 CPM = C.counts_per_mm()
@@ -268,3 +268,20 @@ def test_homing_method_18_finds_no_switch_at_the_far_end():
     sw = _home(rig, 18, seek_mm_s=100.0)
     assert sw & 0x2000                                           # homing error
     assert rig.axes["x"].position_mm > 600.0
+
+
+@pytest.mark.parametrize("option,sw_mask,sw_want", [(1, 0x4F, 0x0F), (3, 0x6F, 0x07), (2, 0x4F, 0x40)])
+def test_nmt_leaving_operational_while_enabled_applies_0x6007(rig, option, sw_mask, sw_want):
+    boot(rig)
+    assert sdo_write(rig, N, 0x6007, 0, option, 2) is None
+    enable(rig, N, mode=C.MODE_PV)
+    assert sdo_write(rig, N, 0x60FF, 0, 100_000, 4) is None
+    rig.run_for(200_000)
+    nmt(rig, 0x80, N)                                           # to pre-operational
+    rig.run_for(1000)
+    assert statusword(rig, N) & sw_mask == sw_want
+    codes = [c for _t, c in rig.drives[N].emcy_sent]
+    assert (ERR_COMMUNICATION in codes) == (option == 1)
+    rig.run_for(100_000)                                        # ramps done
+    assert rig.drives[N].velocity_counts_s == 0.0
+    assert statusword(rig, N) & 0x4F == (0x08 if option == 1 else 0x40)
