@@ -44,3 +44,27 @@ if(GARD_BUILD_TESTS)
     add_test(NAME firmware_status COMMAND gard_fw_test_status)
   endif()
 endif()
+
+# Cross builds only: the same unit tests on an emulated Cortex-M4F (qemu
+# mps2-an386, semihosting), so the single-precision FPU and the Thumb code
+# are what is tested. Off by default.
+option(GARD_FW_QEMU_TESTS "Run the firmware tests on qemu-system-arm (cross builds)" OFF)
+if(CMAKE_CROSSCOMPILING AND GARD_FW_QEMU_TESTS)
+  find_program(GARD_FW_QEMU qemu-system-arm REQUIRED)
+  enable_testing()
+  add_library(gard_fw_fake_m4 STATIC tests/fake_hal.c tests/test_util.c)
+  target_include_directories(gard_fw_fake_m4 PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/tests)
+  target_link_libraries(gard_fw_fake_m4 PUBLIC gard_fw)
+  target_compile_options(gard_fw_fake_m4 PRIVATE ${GARD_WARNINGS} ${GARD_FP_FLAGS})
+  foreach(t canopen cia402 ads1232 homing safety fw)
+    add_executable(gard_fw_m4_test_${t} tests/test_${t}.c tests/qemu/startup.c)
+    target_link_libraries(gard_fw_m4_test_${t} PRIVATE gard_fw_fake_m4 m)
+    target_compile_options(gard_fw_m4_test_${t} PRIVATE ${GARD_WARNINGS} ${GARD_FP_FLAGS})
+    target_link_options(gard_fw_m4_test_${t} PRIVATE --specs=rdimon.specs
+                        -T ${CMAKE_CURRENT_SOURCE_DIR}/tests/qemu/mps2_an386.ld)
+    add_test(NAME firmware_m4_${t}
+             COMMAND ${GARD_FW_QEMU} -M mps2-an386 -nographic
+                     -semihosting-config enable=on,target=native
+                     -kernel $<TARGET_FILE:gard_fw_m4_test_${t}>)
+  endforeach()
+endif()
