@@ -12,10 +12,11 @@ set(GARD_CORE_SOURCES
 add_library(gard_core STATIC ${GARD_CORE_SOURCES})
 target_include_directories(gard_core PUBLIC include PRIVATE src)
 target_compile_options(gard_core PRIVATE ${GARD_WARNINGS} ${GARD_FP_FLAGS})
-if(NOT CMAKE_CROSSCOMPILING)
-  target_link_libraries(gard_core PUBLIC m)
-endif()
+# floorf/ceilf/fminf/fmaxf: glibc's libm on the host, newlib's on the target.
+target_link_libraries(gard_core PUBLIC m)
 
 if(GARD_BUILD_TESTS)
   add_subdirectory(tests)
+elseif(CMAKE_CROSSCOMPILING)
+  add_subdirectory(tests/target)
 endif()

@@ -23,4 +23,16 @@ cmake --build build/stm32f405 -j2
 echo "Cortex-M4F object sizes (text data bss):"
 find build/stm32f405 -name '*.a' -exec arm-none-eabi-size -t {} + | tail -n 1
 
+# The core's tests on an emulated STM32F405 (Cortex-M4F, hard float), and the
+# golden vectors of host and target compared bit for bit.
+elf=build/stm32f405/c_core/tests/target/test_core_m4.elf
+timeout 600 qemu-system-arm -M netduinoplus2 -nographic -monitor none -serial none \
+  -semihosting-config enable=on,target=native -kernel "$elf" > build/target-tests.txt 2>&1 \
+  || { cat build/target-tests.txt; echo "core tests FAILED on the Cortex-M4F"; exit 1; }
+tail -n 1 build/target-tests.txt
+grep '^golden' build/target-tests.txt > build/golden-target.txt
+"$build"/c_core/tests/test_core | grep '^golden' > build/golden-host.txt
+diff build/golden-host.txt build/golden-target.txt \
+  && echo "golden vectors: host and Cortex-M4F bit-identical ($(wc -l < build/golden-host.txt) vectors)"
+
 .venv/bin/python -m pytest "$@"

@@ -25,13 +25,27 @@ static int checks;
 #define H 192
 #define RES 0.25f
 
+/* The same tests run on the host and, built with GARD_TEST_SMALL_RAM, on a
+ * Cortex-M4F with 128 KB of RAM (QEMU): only the buffer sizes differ. */
+#ifdef GARD_TEST_SMALL_RAM
+#define FIELD_TILES 32
+#define SCRATCH_WORDS 12000
+#define RING_MAX 14
+#define RING_POINTS 1400
+#else
+#define FIELD_TILES ((W / 32) * (H / 32))
+#define SCRATCH_WORDS 200000
+#define RING_MAX 24
+#define RING_POINTS 20000
+#endif
+
 static uint16_t map_index[(W / 32) * (H / 32)];
 static uint32_t map_pool[(W / 32) * (H / 32) * 32];
 static uint16_t field_index[(W / 32) * (H / 32)];
-static uint32_t field_pool[(W / 32) * (H / 32) * 256];
-static uint32_t scratch[200000];
-static gard_ring_point_t ring_points[20000];
-static uint32_t ring_start[300];
+static uint32_t field_pool[FIELD_TILES * 256];
+static uint32_t scratch[SCRATCH_WORDS];
+static gard_ring_point_t ring_points[RING_POINTS];
+static uint32_t ring_start[RING_MAX + 2];
 
 static void make_map(gard_map_t *m, size_t pool_tiles)
 {
@@ -92,17 +106,18 @@ static void test_grid_and_map(void)
     CHECK(small.grid.used == 0);
 
     /* Packed load/store round trip. */
-    static uint8_t rows[H][W / 8];
-    static uint8_t back[H][W / 8];
+    /* (the two row buffers live in the spring scratch, unused here) */
+    uint8_t *rows = (uint8_t *)scratch;
+    uint8_t *back = rows + H * (W / 8);
     for (int y = 0; y < H; y++) {
         for (int x = 0; x < W / 8; x++) {
-            rows[y][x] = (uint8_t)((x * 7 + y * 3) & 0xFF);
+            rows[y * (W / 8) + x] = (uint8_t)((x * 7 + y * 3) & 0xFF);
         }
     }
     make_map(&m, 48);
-    CHECK(gard_grid_load_bits(&m.grid, &rows[0][0], W / 8) == GARD_OK);
-    CHECK(gard_grid_store_bits(&m.grid, &back[0][0], W / 8) == GARD_OK);
-    CHECK(memcmp(rows, back, sizeof rows) == 0);
+    CHECK(gard_grid_load_bits(&m.grid, rows, W / 8) == GARD_OK);
+    CHECK(gard_grid_store_bits(&m.grid, back, W / 8) == GARD_OK);
+    CHECK(memcmp(rows, back, (size_t)(H * (W / 8))) == 0);
 
     /* ROM fan: a square path fills the square. */
     make_map(&m, 48);
@@ -135,7 +150,7 @@ static void test_ievc(void)
     gard_map_t m;
     gard_ring_cache_t rc;
     make_map(&m, 48);
-    make_rings(&rc, 24);
+    make_rings(&rc, RING_MAX);
     /* A horizontal band y in [20, 21] mm. */
     CHECK(gard_map_rect(&m, 2.0f, 20.0f, 62.0f, 21.0f, 1u, NULL) == GARD_OK);
     const gard_view_t view = gard_view_of_map(&m);
@@ -213,6 +228,28 @@ static void test_admittance(void)
     CHECK(memcmp(&saved, &a, sizeof a) == 0);
 }
 
+/* FNV-1a over bytes: golden values must match between host and target. */
+static uint32_t fnv(uint32_t h, const void *data, size_t n)
+{
+    const uint8_t *p = (const uint8_t *)data;
+    for (size_t i = 0; i < n; i++) {
+        h = (h ^ p[i]) * 16777619u;
+    }
+    return h;
+}
+
+static uint32_t field_hash(const gard_spring_field_t *f)
+{
+    uint32_t h = 2166136261u;
+    for (int y = 0; y < f->grid.height; y++) {
+        for (int x = 0; x < f->grid.width; x++) {
+            const uint8_t v = gard_grid_get(&f->grid, x, y, 0);
+            h = fnv(h, &v, 1);
+        }
+    }
+    return h;
+}
+
 static void test_spring(void)
 {
     gard_map_t m;
@@ -246,12 +283,11 @@ static void test_spring(void)
         gard_rect_t r;
         CHECK(gard_map_disc(&m, 40.0f, 32.0f, 3.0f, 1u, &r) == GARD_OK);
         CHECK(gard_spring_update(&f, &m, &r, scratch, sizeof scratch) == GARD_OK);
-        static uint8_t a1[H][W];
-        static uint8_t a2[H][W];
-        CHECK(gard_grid_store_bytes(&f.grid, &a1[0][0], W) == GARD_OK);
+        /* Compare via a hash of every cell (a copy would not fit the
+         * target's RAM). */
+        const uint32_t h1 = field_hash(&f);
         CHECK(gard_spring_build(&f, &m, scratch, sizeof scratch) == GARD_OK);
-        CHECK(gard_grid_store_bytes(&f.grid, &a2[0][0], W) == GARD_OK);
-        CHECK(memcmp(a1, a2, sizeof a1) == 0);
+        CHECK(field_hash(&f) == h1);
         CHECK(gard_map_disc(&m, 40.0f, 32.0f, 3.0f, 0u, NULL) == GARD_OK);
     }
 }
@@ -261,7 +297,7 @@ static void test_ctrl(void)
     gard_map_t m;
     gard_ring_cache_t rc;
     make_map(&m, 48);
-    make_rings(&rc, 24);
+    make_rings(&rc, RING_MAX);
     CHECK(gard_map_rect(&m, 2.0f, 20.0f, 62.0f, 21.0f, 1u, NULL) == GARD_OK);
     gard_ctrl_params_t p;
     gard_ctrl_default_params(&p);
@@ -321,6 +357,65 @@ static void test_ctrl(void)
     CHECK(gard_ctrl_set_mode(&c, 99u, start) == GARD_ERANGE);
 }
 
+/*
+ * Golden vectors: every mode for 3000 ticks on a fixed map with a hand that
+ * circles (a rotation recurrence: no libm, so host and target compute the
+ * same floats), hashed bit for bit. The host and the Cortex-M4F must print
+ * the same lines (tests/test_target.py compares them).
+ */
+static void golden(void)
+{
+    gard_map_t m;
+    gard_ring_cache_t rc;
+    make_map(&m, 48);
+    make_rings(&rc, 14); /* the same on host and target: it shapes the result */
+    const float band[] = {8.0f, 24.0f, 56.0f, 24.0f, 56.0f, 40.0f, 8.0f, 40.0f, 8.0f, 24.0f};
+    CHECK(gard_map_polyline(&m, band, 5, 1.0f, 1u, NULL) == GARD_OK);
+    gard_spring_field_t f;
+    CHECK(gard_spring_init(&f, &m, 1, 4.0f, GARD_SPRING_DISTANCE, field_index,
+                           sizeof field_index / sizeof field_index[0], field_pool,
+                           sizeof field_pool) == GARD_OK);
+    CHECK(gard_spring_build(&f, &m, scratch, sizeof scratch) == GARD_OK);
+    printf("golden field %08lx\n", (unsigned long)field_hash(&f));
+    enum { CHUNK = 100, TICKS = 3000 };
+    static float target[CHUNK * 2];
+    static float pos[CHUNK * 2];
+    static float cmd[CHUNK * 2];
+    const float cs = 0.99978068f; /* cos, sin of 2 pi / 3000 */
+    const float sn = 0.02094242f;
+    for (uint32_t mode = 1; mode < GARD_MODE_COUNT; mode++) {
+        gard_ctrl_params_t p;
+        gard_ctrl_default_params(&p);
+        p.path_speed_mm_s = 60.0f;
+        p.admittance.mass_kg = 2.0f;
+        gard_ctrl_t c;
+        CHECK(gard_ctrl_init(&c, &p, &m, &f, &rc) == GARD_OK);
+        const float start[2] = {44.0f, 24.0f};
+        CHECK(gard_ctrl_set_mode(&c, mode, start) == GARD_OK);
+        gard_plant_t plant;
+        gard_plant_default(&plant, start[0], start[1]);
+        const gard_hand_t hand = {target, NULL, 0.3f, 0.0f, 30.0f};
+        gard_trace_t tr = {pos, NULL, cmd, NULL, NULL, NULL};
+        uint32_t h = 2166136261u;
+        float cx = 12.0f;
+        float cy = 0.0f;
+        for (int k = 0; k < TICKS / CHUNK; k++) {
+            for (int i = 0; i < CHUNK; i++) {
+                target[2 * i] = 32.0f + cx;
+                target[2 * i + 1] = 32.0f + cy;
+                const float nx = cs * cx - sn * cy;
+                cy = sn * cx + cs * cy;
+                cx = nx;
+            }
+            size_t done = 0;
+            CHECK(gard_sim_run(&c, &plant, &hand, CHUNK, 0.001f, &tr, &done) == GARD_OK);
+            h = fnv(h, pos, sizeof pos);
+            h = fnv(h, cmd, sizeof cmd);
+        }
+        printf("golden mode%lu %08lx\n", (unsigned long)mode, (unsigned long)h);
+    }
+}
+
 int main(void)
 {
     test_grid_and_map();
@@ -328,6 +423,7 @@ int main(void)
     test_admittance();
     test_spring();
     test_ctrl();
+    golden();
     printf("%d checks, %d failed\n", checks, failures);
     return failures == 0 ? 0 : 1;
 }
