@@ -14,8 +14,10 @@ HAL facade::
     can_receive() -> (can_id, bytes) | None
     set_tick(fn, period_us=1000)   set_poll(fn, period_us)
 
-plus two proposals the contract does not cover yet: ``host_write/host_read``
-(serial link to the PC) and ``watchdog_start/watchdog_kick``.
+plus what firmware/include/gard_hal.h adds (``can_status``, ``watchdog_kick``,
+``critical_enter/exit``) and two proposals the contract does not cover yet:
+``host_write/host_read`` (serial link to the PC) and ``watchdog_start``
+(the port arms the watchdog).
 
 Time does not move while firmware code runs, except inside ``delay_us``:
 the world is frozen between HAL calls, so a bit-banged ADC read takes no
@@ -29,7 +31,7 @@ from __future__ import annotations
 
 import threading
 from dataclasses import dataclass, field
-from typing import Callable, Dict, List, Optional, Tuple
+from typing import Callable, Dict, Optional, Tuple
 
 import numpy as np
 
@@ -117,6 +119,8 @@ class Rig:
         self._readers[contract.LIMIT_X] = lambda: self._limit_level(self._dx, self.switches["x"])
         self._readers[contract.LIMIT_Y] = lambda: self._limit_level(self._dy, self.switches["y"])
 
+        self._rx_overflows_seen = 0
+        self._critical = 0
         self._tick_fn: Optional[Callable[[], None]] = None
         self._tick_timer = None
         self._poll_timer = None
@@ -214,6 +218,29 @@ class Rig:
         """Oldest received frame as ``(can_id, data)``, or None."""
         rx = self.port.rx
         return rx.popleft() if rx else None
+
+    CAN_BUS_OFF = 1 << 0          # can_status() bits, as firmware/include/gard_hal.h
+    CAN_ERROR_PASSIVE = 1 << 1
+    CAN_RX_OVERRUN = 1 << 2
+
+    def can_status(self) -> int:
+        """Controller state bits; RX_OVERRUN is latched until read."""
+        p = self.port
+        bits = self.CAN_BUS_OFF if p.bus_off else 0
+        if p.tec > 127:
+            bits |= self.CAN_ERROR_PASSIVE
+        if p.rx_overflows != self._rx_overflows_seen:
+            self._rx_overflows_seen = p.rx_overflows
+            bits |= self.CAN_RX_OVERRUN
+        return bits
+
+    def critical_enter(self) -> int:
+        """Interrupt mask: nothing preempts the firmware in emulation, so it only nests."""
+        self._critical += 1
+        return self._critical - 1
+
+    def critical_exit(self, saved: int) -> None:
+        self._critical = saved
 
     def set_tick(self, fn: Optional[Callable[[], None]], period_us: Optional[int] = None,
                  first_us: Optional[int] = None) -> None:

@@ -89,6 +89,23 @@ def test_can_send_reports_a_full_fifo_and_receive_empty(rig):
         rig.can_send(0x800, b"")
 
 
+def test_can_status_bits_and_critical_section(rig):
+    assert rig.can_status() == 0
+    for _ in range(rig.config.controller_rx_depth + 5):
+        rig.port._deliver_queue(0x181, b"")              # a flood the firmware did not drain
+    assert rig.can_status() == rig.CAN_RX_OVERRUN
+    assert rig.can_status() == 0                          # latched until read
+    rig.port.tec = 200
+    assert rig.can_status() == rig.CAN_ERROR_PASSIVE
+    rig.port.bus_off = True
+    assert rig.can_status() & rig.CAN_BUS_OFF
+    a = rig.critical_enter()
+    b = rig.critical_enter()
+    rig.critical_exit(b)
+    rig.critical_exit(a)
+    assert (a, b) == (0, 1) and rig._critical == 0
+
+
 def test_watchdog_resets_the_outputs(rig):
     resets = []
     rig.on_watchdog_reset = lambda: resets.append(rig.now_us())
