@@ -76,7 +76,7 @@ class ADS1232Config:
 class ADS1232:
     """One ADS1232; ``input_v(t_us)`` gives the differential input voltage AINP - AINN."""
 
-    FAULTS = (None, "stuck", "saturated", "disconnected")
+    FAULTS = (None, "stuck", "saturated", "disconnected", "dout_low")
 
     def __init__(self, clock: Clock, input_v: Callable[[int], float], rng: np.random.Generator,
                  config: Optional[ADS1232Config] = None, name: str = "adc"):
@@ -265,6 +265,8 @@ class ADS1232:
     def dout(self) -> int:
         if self._high:                        # powered down, standby or line open
             return 1
+        if self.fault == "dout_low":          # line shorted to ground
+            return 0
         now = self.clock._now
         if self._sclk and now - self._t_rise >= self._t_sb:
             self._enter_standby()

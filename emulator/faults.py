@@ -21,7 +21,7 @@ from .seeding import UniformBlock
 
 __all__ = [
     "Fault", "FaultInjector", "CanDrop", "CanDelay", "CanCorrupt", "DriverSilent", "DriverFault",
-    "AdcStuck", "AdcSaturated", "AdcDisconnected", "LimitStuck", "TickOverrun", "HostLinkLoss",
+    "AdcStuck", "AdcSaturated", "AdcDisconnected", "AdcDoutLow", "LimitStuck", "TickOverrun", "HostLinkLoss",
     "AxisJam", "cob_filter",
 ]
 
@@ -169,6 +169,11 @@ class AdcSaturated(_AdcFault):
 class AdcDisconnected(_AdcFault):
     """DOUT line open with pull-up: reads 1 forever, DRDY never goes low."""
     kind = "disconnected"
+
+
+class AdcDoutLow(_AdcFault):
+    """DOUT line shorted to ground: reads 0 forever, even after the 25th SCLK."""
+    kind = "dout_low"
 
 
 class LimitStuck(Fault):

@@ -4,7 +4,7 @@ import pytest
 
 from emulator import contract as C
 from emulator.drive import ERR_MOTOR_BLOCKED
-from emulator.faults import (AdcDisconnected, AdcSaturated, AdcStuck, AxisJam, CanCorrupt, CanDelay, CanDrop,
+from emulator.faults import (AdcDisconnected, AdcDoutLow, AdcSaturated, AdcStuck, AxisJam, CanCorrupt, CanDelay, CanDrop,
                              DriverFault, DriverSilent, HostLinkLoss, LimitStuck, TickOverrun)
 
 
@@ -111,6 +111,18 @@ def test_adc_stuck_saturated_and_disconnected(booted_master):
     assert m.adc_codes["y"][ny + 1:] and set(m.adc_codes["y"][ny + 1:]) == {0x7FFFFF}
     assert len(m.adc_codes["z"]) == nz                          # DRDY never low
     assert all(rig.gpio_read(C.ADC_Z_DOUT) == 1 for _ in range(3))
+
+
+def test_adc_dout_shorted_low(booted_master):
+    rig, m = booted_master
+    rig.run_for(300_000)
+    t0 = rig.now_us() + 3000
+    rig.faults.at(t0, AdcDoutLow("x"))
+    rig.run_until(t0 - 1)
+    m.read_word("x")
+    assert rig.gpio_read(C.ADC_X_DOUT) == 1                             # 25th clock: high
+    rig.run_until(t0)
+    assert m.read_word("x") == 0 and rig.gpio_read(C.ADC_X_DOUT) == 0   # still low after the 25th
 
 
 def test_limit_switch_stuck(rig):
