@@ -15,7 +15,9 @@ target_compile_options(gard_core PRIVATE ${GARD_WARNINGS} ${GARD_FP_FLAGS})
 # floorf/ceilf/fminf/fmaxf: glibc's libm on the host, newlib's on the target.
 target_link_libraries(gard_core PUBLIC m)
 
-if(GARD_BUILD_TESTS)
+if(GARD_FUZZ)
+  add_subdirectory(tests/fuzz)
+elseif(GARD_BUILD_TESTS)
   add_subdirectory(tests)
 elseif(CMAKE_CROSSCOMPILING)
   add_subdirectory(tests/target)

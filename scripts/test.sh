@@ -17,6 +17,21 @@ ctest --test-dir build/sanitize --output-on-failure
 
 bash scripts/analyze.sh
 
+# Fuzzing smoke run: each libFuzzer harness for a few seconds over its corpus
+# (new inputs go to a scratch folder; a crash fails the run). Longer runs:
+# docs/fuzzing.md.
+cmake -S . -B build/fuzz -DCMAKE_C_COMPILER=clang -DGARD_FUZZ=ON -DGARD_BUILD_TESTS=OFF \
+  -DCMAKE_BUILD_TYPE=RelWithDebInfo >/dev/null
+cmake --build build/fuzz -j2
+for h in build/fuzz/*/tests/fuzz/fuzz_*; do
+  [ -x "$h" ] || continue
+  name=$(basename "$h")
+  corpus=$(dirname "$(find . -path ./build -prune -o -type d -path "*/fuzz/corpus/${name#fuzz_}" -print | head -n 1)")/${name#fuzz_}
+  scratch=$(mktemp -d)
+  "$h" -max_total_time="${GARD_FUZZ_SECONDS:-8}" -artifact_prefix=build/fuzz/ "$scratch" "$corpus" 2>&1 | tail -n 1
+  rm -rf "$scratch"
+done
+
 cmake -S . -B build/stm32f405 -DCMAKE_TOOLCHAIN_FILE=cmake/arm-none-eabi.cmake \
   -DCMAKE_BUILD_TYPE=MinSizeRel >/dev/null
 cmake --build build/stm32f405 -j2
