@@ -243,7 +243,14 @@ class CanBus:
                         m(clock._now, cid, data, sender.name)
                 for p in self._sinks:
                     if p is not sender and p.enabled:
-                        p.deliver(cid, data)
+                        if p.is_queue:                   # inline of CanPort._deliver_queue
+                            rx = p.rx
+                            if len(rx) < p.rx_depth:
+                                rx.append((cid, data))
+                            else:
+                                p.rx_overflows += 1
+                        else:
+                            p.deliver(cid, data)
                 route = self._routes.get(cid)          # re-read: a handler may have rerouted
                 if route is not None:
                     for p, fn in route:
