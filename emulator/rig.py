@@ -200,6 +200,12 @@ class Rig:
             raise ValueError(f"no GPIO pin {pin!r}; valid ids are 0..{contract.PIN_COUNT - 1}") from None
         return r()
 
+    def pin_table(self):
+        """(writers, readers): the per-pin callables behind gpio_write/gpio_read, indexed by pin
+        id, for a HAL bridge that calls them directly on its hot path (no argument checks)."""
+        n = contract.PIN_COUNT
+        return [self._writers[p] for p in range(n)], [self._readers[p] for p in range(n)]
+
     def now_us(self) -> int:
         return self.clock._now
 

@@ -15,6 +15,8 @@ set(GARD_FW_SOURCES
 
 add_library(gard_fw STATIC ${GARD_FW_SOURCES})
 target_include_directories(gard_fw PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)
+# The RUNNING motion source is the c_core mode controller (src/motion.c).
+target_link_libraries(gard_fw PUBLIC gard_core)
 target_compile_options(gard_fw PRIVATE ${GARD_WARNINGS} ${GARD_FP_FLAGS})
 if(NOT CMAKE_CROSSCOMPILING)
   find_library(GARD_FW_LIBM m)

@@ -191,6 +191,32 @@ gard_fw_status_t gard_fw_home(gard_fw_t *fw);
  * trips. EINVAL: NULL / non-finite; ESTATE in other states. */
 gard_fw_status_t gard_fw_jog(gard_fw_t *fw, float vx_mm_s, float vy_mm_s);
 
+/*
+ * Attach the c_core mode controller (gard_ctrl.h) as the RUNNING motion
+ * source; NULL detaches. The controller and the map, spring field and ring
+ * cache it points at are the caller's and must outlive the attachment.
+ * ESTATE while the controller is the running source.
+ */
+gard_fw_status_t gard_fw_attach_core(gard_fw_t *fw, gard_ctrl_t *ctrl);
+
+/*
+ * Run the attached controller in `mode` (gard_mode_t), entered at the
+ * current position: READY -> RUNNING, or a mode change while RUNNING.
+ * ESTATE if not READY/RUNNING, not homed, or no controller attached; the
+ * controller's ERANGE/ESTATE (unknown mode, soft mode without a spring
+ * field) pass through and change nothing.
+ */
+gard_fw_status_t gard_fw_run_mode(gard_fw_t *fw, uint32_t mode);
+
+/*
+ * Move in a straight line to (x_mm, y_mm) at up to speed_mm_s, braking at
+ * the supervisor's stop deceleration so it stops on the target; then holds
+ * still in RUNNING with GARD_FW_MOTION_FLAG_ARRIVED set (e.g. to bring the
+ * handle to a trajectory's start before a mode). ERANGE: target outside the
+ * soft limits; ESTATE as gard_fw_run_mode.
+ */
+gard_fw_status_t gard_fw_move_to(gard_fw_t *fw, float x_mm, float y_mm, float speed_mm_s);
+
 /* Normal stop: RUNNING -> READY (targets ramp to 0). OK in READY. ESTATE
  * otherwise. */
 gard_fw_status_t gard_fw_halt(gard_fw_t *fw);

@@ -656,6 +656,65 @@ gard_fw_status_t gard_fw_jog(gard_fw_t *fw, float vx_mm_s, float vy_mm_s)
     return GARD_FW_OK;
 }
 
+gard_fw_status_t gard_fw_attach_core(gard_fw_t *fw, gard_ctrl_t *ctrl)
+{
+    if (fw == NULL || fw->hal == NULL) {
+        return GARD_FW_EINVAL;
+    }
+    if (fw->state == GARD_FW_STATE_RUNNING && fw->motion.source == GARD_FW_MOTION_CORE) {
+        return GARD_FW_ESTATE;
+    }
+    return gard_fw_motion_attach(&fw->motion, ctrl);
+}
+
+gard_fw_status_t gard_fw_run_mode(gard_fw_t *fw, uint32_t mode)
+{
+    if (fw == NULL || fw->hal == NULL) {
+        return GARD_FW_EINVAL;
+    }
+    if ((fw->state != GARD_FW_STATE_READY && fw->state != GARD_FW_STATE_RUNNING) ||
+        !both_homed(fw)) {
+        return GARD_FW_ESTATE;
+    }
+    const gard_fw_status_t st = gard_fw_motion_set_mode(&fw->motion, mode, fw->pos_mm);
+    if (st != GARD_FW_OK) {
+        return st;
+    }
+    if (fw->state == GARD_FW_STATE_READY) {
+        go(fw, GARD_FW_STATE_RUNNING, fw->hal->now_us(fw->hal->ctx));
+    }
+    return GARD_FW_OK;
+}
+
+gard_fw_status_t gard_fw_move_to(gard_fw_t *fw, float x_mm, float y_mm, float speed_mm_s)
+{
+    if (fw == NULL || fw->hal == NULL) {
+        return GARD_FW_EINVAL;
+    }
+    if ((fw->state != GARD_FW_STATE_READY && fw->state != GARD_FW_STATE_RUNNING) ||
+        !both_homed(fw)) {
+        return GARD_FW_ESTATE;
+    }
+    const float target[GARD_FW_AXES] = {x_mm, y_mm};
+    for (uint8_t i = 0u; i < GARD_FW_AXES; i++) {
+        if (!gard_fw_finite(target[i]) || target[i] < fw->cfg.safety.soft_min_mm[i] ||
+            target[i] > fw->cfg.safety.soft_max_mm[i]) {
+            return GARD_FW_ERANGE;
+        }
+    }
+    const float decel = fw->cfg.safety.stop_decel_mm_s2[0] < fw->cfg.safety.stop_decel_mm_s2[1]
+                            ? fw->cfg.safety.stop_decel_mm_s2[0]
+                            : fw->cfg.safety.stop_decel_mm_s2[1];
+    const gard_fw_status_t st = gard_fw_motion_set_move(&fw->motion, target, speed_mm_s, decel);
+    if (st != GARD_FW_OK) {
+        return st;
+    }
+    if (fw->state == GARD_FW_STATE_READY) {
+        go(fw, GARD_FW_STATE_RUNNING, fw->hal->now_us(fw->hal->ctx));
+    }
+    return GARD_FW_OK;
+}
+
 gard_fw_status_t gard_fw_halt(gard_fw_t *fw)
 {
     if (fw == NULL || fw->hal == NULL) {

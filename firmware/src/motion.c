@@ -1,6 +1,8 @@
-/* motion.c - the RUNNING motion source (gard_motion.h). The c_core mode
- * pipeline is integrated here, behind gard_fw_motion_step(). */
+/* motion.c - the RUNNING motion source (gard_motion.h): the c_core mode
+ * controller or the service jog, behind gard_fw_motion_step(). */
 #include "gard_motion.h"
+
+#include <math.h>
 
 gard_fw_status_t gard_fw_motion_init(gard_fw_motion_t *m, float jog_limit_mm_s)
 {
@@ -11,6 +13,36 @@ gard_fw_status_t gard_fw_motion_init(gard_fw_motion_t *m, float jog_limit_mm_s)
     m->jog_limit_mm_s = jog_limit_mm_s;
     m->jog_mm_s[0] = 0.0f;
     m->jog_mm_s[1] = 0.0f;
+    m->ctrl = NULL;
+    return GARD_FW_OK;
+}
+
+gard_fw_status_t gard_fw_motion_attach(gard_fw_motion_t *m, gard_ctrl_t *ctrl)
+{
+    if (m == NULL) {
+        return GARD_FW_EINVAL;
+    }
+    if (ctrl == NULL && m->source == GARD_FW_MOTION_CORE) {
+        m->source = GARD_FW_MOTION_NONE;
+    }
+    m->ctrl = ctrl;
+    return GARD_FW_OK;
+}
+
+gard_fw_status_t gard_fw_motion_set_mode(gard_fw_motion_t *m, uint32_t mode,
+                                         const float pos_mm[GARD_FW_AXES])
+{
+    if (m == NULL || pos_mm == NULL) {
+        return GARD_FW_EINVAL;
+    }
+    if (m->ctrl == NULL) {
+        return GARD_FW_ESTATE;
+    }
+    const gard_status_t st = gard_ctrl_set_mode(m->ctrl, mode, pos_mm);
+    if (st != GARD_OK) {
+        return (gard_fw_status_t)st;
+    }
+    m->source = GARD_FW_MOTION_CORE;
     return GARD_FW_OK;
 }
 
@@ -25,6 +57,42 @@ gard_fw_status_t gard_fw_motion_set_jog(gard_fw_motion_t *m, float vx_mm_s, floa
     return GARD_FW_OK;
 }
 
+gard_fw_status_t gard_fw_motion_set_move(gard_fw_motion_t *m, const float target_mm[GARD_FW_AXES],
+                                         float speed_mm_s, float decel_mm_s2)
+{
+    if (m == NULL || target_mm == NULL || !gard_fw_finite(target_mm[0]) ||
+        !gard_fw_finite(target_mm[1]) || !gard_fw_finite(speed_mm_s) ||
+        !gard_fw_finite(decel_mm_s2) || speed_mm_s <= 0.0f || decel_mm_s2 <= 0.0f) {
+        return GARD_FW_EINVAL;
+    }
+    m->source = GARD_FW_MOTION_MOVE;
+    m->move_target_mm[0] = target_mm[0];
+    m->move_target_mm[1] = target_mm[1];
+    m->move_speed_mm_s = speed_mm_s;
+    m->move_decel_mm_s2 = decel_mm_s2;
+    return GARD_FW_OK;
+}
+
+/* Velocity of a move: toward the target at the speed the remaining distance
+ * allows when braking at decel (v^2 = 2 a d), zero on arrival. */
+static uint32_t move_velocity(const gard_fw_motion_t *m, const float pos_mm[GARD_FW_AXES],
+                              float out[GARD_FW_AXES])
+{
+    const float dx = m->move_target_mm[0] - pos_mm[0];
+    const float dy = m->move_target_mm[1] - pos_mm[1];
+    const float d = sqrtf(dx * dx + dy * dy);
+    if (d < 0.02f) {
+        out[0] = 0.0f;
+        out[1] = 0.0f;
+        return GARD_FW_MOTION_FLAG_MOVE | GARD_FW_MOTION_FLAG_ARRIVED;
+    }
+    float v = sqrtf(2.0f * m->move_decel_mm_s2 * d);
+    v = v < m->move_speed_mm_s ? v : m->move_speed_mm_s;
+    out[0] = v * dx / d;
+    out[1] = v * dy / d;
+    return GARD_FW_MOTION_FLAG_MOVE;
+}
+
 gard_fw_status_t gard_fw_motion_stop(gard_fw_motion_t *m)
 {
     if (m == NULL) {
@@ -33,6 +101,11 @@ gard_fw_status_t gard_fw_motion_stop(gard_fw_motion_t *m)
     m->source = GARD_FW_MOTION_NONE;
     m->jog_mm_s[0] = 0.0f;
     m->jog_mm_s[1] = 0.0f;
+    if (m->ctrl != NULL) {
+        /* The drives are stopped: the controller's velocity memory (virtual
+         * mass, acceleration limit) must start again from rest. */
+        gard_ctrl_reset(m->ctrl);
+    }
     return GARD_FW_OK;
 }
 
@@ -54,7 +127,24 @@ gard_fw_status_t gard_fw_motion_step(gard_fw_motion_t *m, const float pos_mm[GAR
             return GARD_FW_EINVAL;
         }
     }
-    if (m->source == GARD_FW_MOTION_JOG) {
+    if (m->source == GARD_FW_MOTION_CORE && m->ctrl != NULL) {
+        gard_ctrl_input_t in;
+        gard_ctrl_output_t o;
+        for (i = 0u; i < GARD_FW_AXES; i++) {
+            in.pos_mm[i] = pos_mm[i];
+            in.vel_mm_s[i] = vel_mm_s[i];
+            in.force_n[i] = force_n[i];
+        }
+        in.dt_s = dt_s;
+        if (gard_ctrl_step(m->ctrl, &in, &o) != GARD_OK) {
+            return GARD_FW_EINVAL;
+        }
+        out[0] = o.v_mm_s[0];
+        out[1] = o.v_mm_s[1];
+        f = GARD_FW_MOTION_FLAG_CORE | (o.flags << GARD_FW_MOTION_CORE_FLAG_SHIFT);
+    } else if (m->source == GARD_FW_MOTION_MOVE) {
+        f = move_velocity(m, pos_mm, out);
+    } else if (m->source == GARD_FW_MOTION_JOG) {
         f |= GARD_FW_MOTION_FLAG_JOG;
         for (i = 0u; i < GARD_FW_AXES; i++) {
             float v = m->jog_mm_s[i];

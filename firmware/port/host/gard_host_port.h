@@ -1,0 +1,28 @@
+/*
+ * gard_host_port.h - the firmware's HAL on a PC, wired to the Python
+ * emulator (emulator/rig.py) through cffi "extern Python" callbacks.
+ *
+ * Time is the emulator's virtual clock: Python stores it in now_us before
+ * every call into the firmware and delay_us() asks Python to run the
+ * emulator forward. Watchdog kicks are counted here and read by Python
+ * after each tick, so the hot path (now_us, kick, critical sections) never
+ * leaves C. Everything else (GPIO, CAN) is one Python call per HAL call.
+ */
+#ifndef GARD_HOST_PORT_H
+#define GARD_HOST_PORT_H
+
+#include <stdint.h>
+
+#include "gard_hal.h"
+
+typedef struct gard_host_port {
+    gard_hal_t hal;        /* filled by gard_host_port_init; ctx = this port */
+    uint64_t now_us;       /* virtual time, written by the emulator side */
+    uint32_t kicks;        /* watchdog kicks since start */
+    void *py;              /* the emulator side's handle (cffi new_handle) */
+} gard_host_port_t;
+
+/* Fill port->hal with the host implementations; port->py = py. */
+void gard_host_port_init(gard_host_port_t *port, void *py);
+
+#endif /* GARD_HOST_PORT_H */

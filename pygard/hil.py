@@ -1,0 +1,252 @@
+"""Hardware-in-the-loop: the C firmware (host port) on the emulated device.
+
+:class:`EmulatedDevice` builds the firmware's host port (firmware/port/host)
+over an :class:`emulator.rig.Rig`: every HAL call of the firmware becomes a
+call into the rig (GPIO pins of the ADS1232s and switches, CAN frames to the
+CiA 402 drives, virtual time), and the rig's clock calls ``gard_fw_tick`` at
+1 kHz. The c_core controller the firmware runs is an ordinary
+:class:`pygard.core.Controller` attached to it, so maps made and edited in
+Python are the maps the firmware restricts motion with.
+
+Nothing here runs in wall-clock time: ``run_for`` advances the emulator's
+clock as fast as the machine allows; the same seed gives the same run.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Optional
+
+import numpy as np
+
+from ._gard import ffi, lib
+from .core import MODES, Controller
+from .errors import GardStateError, check
+
+STATES = ["boot", "calibrating", "configuring", "homing", "ready", "running", "protective_stop"]
+_DEVICES: dict = {}
+
+
+def fault_names(mask: int) -> list[str]:
+    out = []
+    f = 1
+    while (1 << (f - 1)) <= mask and f < 32:
+        if mask & (1 << (f - 1)):
+            out.append(ffi.string(lib.gard_fw_fault_name(f)).decode())
+        f += 1
+    return out
+
+
+# -- the HAL, as cffi callbacks. ``py`` is the device's handle. ---------------------
+# These are the hot path of a HIL run (about 30 calls per emulated ms): they go
+# straight to the rig's per-pin callables and CAN port (the firmware only
+# uses valid pins; the host port checks frames before they get here).
+
+@ffi.def_extern()
+def gard_py_gpio_write(py, pin, level):
+    ffi.from_handle(py)._pin_write[pin](level)
+
+
+@ffi.def_extern()
+def gard_py_gpio_read(py, pin):
+    return ffi.from_handle(py)._pin_read[pin]()
+
+
+@ffi.def_extern()
+def gard_py_delay_us(py, us):
+    rig = ffi.from_handle(py).rig
+    rig.delay_us(us)
+    return rig.clock._now
+
+
+@ffi.def_extern()
+def gard_py_can_send(py, can_id, dlc, data):
+    return ffi.from_handle(py)._can_port.send(can_id, ffi.buffer(data, dlc)[:])
+
+
+@ffi.def_extern()
+def gard_py_can_receive(py, can_id, dlc, data):
+    rx = ffi.from_handle(py)._can_port.rx
+    if not rx:
+        return 0
+    cid, payload = rx.popleft()
+    can_id[0] = cid
+    dlc[0] = len(payload)
+    ffi.memmove(data, payload, len(payload))
+    return 1
+
+
+@ffi.def_extern()
+def gard_py_can_status(py):
+    return ffi.from_handle(py).rig.can_status()
+
+
+@dataclass
+class Telemetry:
+    """Per-tick records of a run, as numpy arrays (one row per tick)."""
+
+    t_s: np.ndarray
+    state: np.ndarray
+    faults: np.ndarray
+    motion_flags: np.ndarray
+    pos_mm: np.ndarray
+    vel_mm_s: np.ndarray
+    target_mm_s: np.ndarray
+    force_n: np.ndarray
+    true_pos_mm: np.ndarray  # the emulator's exact axis position
+
+    def __len__(self):
+        return len(self.t_s)
+
+
+class EmulatedDevice:
+    """The firmware running against an emulated rig, ticked by its clock."""
+
+    def __init__(self, rig, controller: Optional[Controller] = None, config: Optional[dict] = None):
+        self.rig = rig
+        self._pin_write, self._pin_read = rig.pin_table()
+        self._can_port = rig.port
+        self._handle = ffi.new_handle(self)
+        self.port = ffi.new("gard_host_port_t *")
+        lib.gard_host_port_init(self.port, self._handle)
+        self.cfg = ffi.new("gard_fw_config_t *")
+        check(lib.gard_fw_config_default(self.cfg), "gard_fw_config_default")
+        for key, value in (config or {}).items():
+            self._set_config(key, value)
+        self.fw = ffi.new("gard_fw_t *")
+        self.port.now_us = rig.now_us()
+        check(lib.gard_fw_init(self.fw, ffi.addressof(self.port, "hal"), self.cfg), "gard_fw_init")
+        self.controller = None
+        if controller is not None:
+            self.attach(controller)
+        self._kicks = 0
+        self._record = None
+        self.ticks = 0
+        rig.set_tick(self._tick)
+
+    def _set_config(self, key: str, value) -> None:
+        obj = self.cfg
+        *path, last = key.split(".")
+        for p in path:
+            obj = getattr(obj, p)
+        try:
+            setattr(obj, last, value)
+        except (AttributeError, TypeError) as e:
+            raise ValueError(f"firmware config has no settable field {key!r} ({e})") from e
+
+    # -- the tick: what the MCU's timer interrupt does --------------------------
+    def _tick(self):
+        self.port.now_us = self.rig.clock._now
+        lib.gard_fw_tick(self.fw)
+        if self.port.kicks != self._kicks:
+            self._kicks = self.port.kicks
+            self.rig.watchdog_kick()
+        self.ticks += 1
+        if self._record is not None:
+            self._record.append(self._snapshot())
+
+    def _snapshot(self):
+        t = lib.gard_fw_telemetry(self.fw)
+        px, py = self.rig.position_mm()
+        return (t.time_us, t.state, t.faults, t.motion_flags, t.pos_mm[0], t.pos_mm[1],
+                t.vel_mm_s[0], t.vel_mm_s[1], t.target_mm_s[0], t.target_mm_s[1],
+                t.force_n[0], t.force_n[1], px, py)
+
+    # -- commands (the host link will carry these) -------------------------------
+    def attach(self, controller: Controller) -> None:
+        check(lib.gard_fw_attach_core(self.fw, controller._c), "attach controller")
+        self.controller = controller
+
+    def home(self) -> None:
+        check(lib.gard_fw_home(self.fw), f"home (state {self.state})")
+
+    def run_mode(self, mode: str) -> None:
+        if mode not in MODES:
+            raise ValueError(f"unknown mode {mode!r}; modes are {sorted(MODES)}")
+        check(lib.gard_fw_run_mode(self.fw, MODES[mode]), f"run_mode({mode!r}) in state {self.state}")
+
+    def move_to(self, x_mm: float, y_mm: float, speed_mm_s: float = 50.0, wait: bool = True,
+                timeout_s: float = 30.0) -> None:
+        """Straight move to a point (e.g. a trajectory's start); with ``wait``,
+        run the emulator until the firmware reports arrival."""
+        check(lib.gard_fw_move_to(self.fw, x_mm, y_mm, speed_mm_s), f"move_to({x_mm}, {y_mm})")
+        if wait:
+            self.run_until(lambda d: d.telemetry.motion_flags & (1 << 4), timeout_s)
+
+    def jog(self, vx_mm_s: float, vy_mm_s: float) -> None:
+        check(lib.gard_fw_jog(self.fw, vx_mm_s, vy_mm_s), "jog")
+
+    def halt(self) -> None:
+        check(lib.gard_fw_halt(self.fw), f"halt in state {self.state}")
+
+    def tare(self) -> None:
+        check(lib.gard_fw_tare(self.fw), f"tare in state {self.state}")
+
+    def estop(self) -> None:
+        check(lib.gard_fw_estop(self.fw), "estop")
+
+    def reset_fault(self) -> int:
+        return lib.gard_fw_reset_fault(self.fw)
+
+    # -- state ----------------------------------------------------------------
+    @property
+    def state(self) -> str:
+        return STATES[lib.gard_fw_state(self.fw)]
+
+    @property
+    def homed(self) -> bool:
+        return bool(lib.gard_fw_homed(self.fw))
+
+    @property
+    def faults(self) -> tuple[list[str], str]:
+        """(latched fault names, the first one)."""
+        mask = ffi.new("uint32_t *")
+        first = ffi.new("gard_fw_fault_t *")
+        lib.gard_fw_faults(self.fw, mask, first)
+        return fault_names(mask[0]), (ffi.string(lib.gard_fw_fault_name(first[0])).decode()
+                                      if first[0] else "none")
+
+    @property
+    def telemetry(self):
+        return lib.gard_fw_telemetry(self.fw)
+
+    # -- running ---------------------------------------------------------------
+    def run_for(self, seconds: float) -> None:
+        self.rig.run_for(int(round(seconds * 1e6)))
+
+    def run_until(self, predicate, timeout_s: float, step_s: float = 0.01) -> float:
+        """Run until ``predicate(self)`` holds; returns the emulated seconds it took.
+        Raises GardStateError with the device state if it does not within the timeout."""
+        t0 = self.rig.now_us()
+        while not predicate(self):
+            if self.rig.now_us() - t0 > timeout_s * 1e6:
+                names, first = self.faults
+                raise GardStateError(f"condition not met within {timeout_s} s; state {self.state}, "
+                                     f"faults {names or 'none'} (first {first})")
+            self.run_for(step_s)
+        return (self.rig.now_us() - t0) / 1e6
+
+    def boot_and_home(self, timeout_s: float = 60.0) -> float:
+        """Power-up to READY: calibration, drive configuration, homing."""
+        t = self.run_until(lambda d: d.state in ("homing", "ready", "protective_stop"), timeout_s)
+        if self.state == "homing" and not self.homed:
+            self.home()
+        t += self.run_until(lambda d: d.state in ("ready", "protective_stop"), timeout_s)
+        if self.state != "ready":
+            names, first = self.faults
+            raise GardStateError(f"device did not reach READY: state {self.state}, faults {names} (first {first})")
+        return t
+
+    def record(self, seconds: float) -> Telemetry:
+        """Run for ``seconds`` recording every tick."""
+        self._record = []
+        try:
+            self.run_for(seconds)
+            rows = np.array(self._record, dtype=np.float64).reshape(-1, 14)
+        finally:
+            self._record = None
+        return Telemetry(t_s=rows[:, 0] / 1e6, state=rows[:, 1].astype(int), faults=rows[:, 2].astype(np.uint32),
+                         motion_flags=rows[:, 3].astype(np.uint32), pos_mm=rows[:, 4:6], vel_mm_s=rows[:, 6:8],
+                         target_mm_s=rows[:, 8:10], force_n=rows[:, 10:12], true_pos_mm=rows[:, 12:14])
+
+    def close(self) -> None:
+        self.rig.set_tick(None)
