@@ -146,6 +146,11 @@ def run(quick: bool = False, progress=None) -> dict:
         "edit_update_us_max_median": max(v["median"] for v in out["edit_update_us"].values()),
     }
     out["mcu_typical_map_bytes"] = typical_mcu_map()
+    if progress:
+        progress("HIL realtime factor")
+    hil = hil_realtime_factor(3.0 if quick else 10.0)
+    out["hil_realtime_factor"] = hil["realtime_factor"]
+    out["hil"] = hil
     return out
 
 
@@ -171,6 +176,38 @@ def main(as_json: bool, quick: bool) -> int:
               f"(paper 10000 ns); maze/line {s['maze_over_line_median']:.2f}")
         print(f"spring map (2200x1700, 12 mm): {s['spring_map_ms_max']:.1f} ms; "
               f"50x50 mm edit + spring update: {s['edit_update_us_max_median']:.0f} us")
+        print(f"HIL (firmware + 2 drives + 3 ADCs + patient, 1 kHz): {res['hil_realtime_factor']:.1f}x real time")
         for mode, per in res["step_ns"].items():
             print(f"  {mode:12s} " + "  ".join(f"{k}: {v['median']:.0f}/{v['p99']:.0f} ns" for k, v in per.items()))
     return 0
+
+
+def hil_realtime_factor(seconds: float = 10.0, seed: int = 1) -> dict:
+    """Emulated seconds per wall second of the full HIL loop: the C firmware
+    (host port) at 1 kHz in Transparent Mode with both CiA 402 drives, three
+    pin-level ADS1232s and a patient pulling the handle round a circle."""
+    import math
+
+    from emulator.patient import SpringHand
+    from emulator.rig import Rig, RigConfig
+
+    from .hil import EmulatedDevice
+
+    m = maps.from_area(lambda X, Y: -np.ones_like(X), (0, 650, 0, 550), 1.0)
+    ctrl = Controller(m, ControlParams(mass_kg=3.0, workspace_min_mm=(5, 5), workspace_max_mm=(645, 545)))
+    rig = Rig(RigConfig(seed=seed))
+    dev = EmulatedDevice(rig, ctrl)
+    t0 = time.perf_counter()
+    boot_s = dev.boot_and_home()
+    boot_wall = time.perf_counter() - t0
+    dev.move_to(325.0, 275.0, 100.0)
+    rig.set_patient(SpringHand(lambda t: (325.0 + 80.0 * math.cos(t), 275.0 + 80.0 * math.sin(t)),
+                               stiffness_n_mm=0.3, tremor_n=0.5))
+    dev.run_mode("transparent")
+    t0 = time.perf_counter()
+    dev.run_for(seconds)
+    wall = time.perf_counter() - t0
+    vmax = float(np.hypot(*rig.velocity_mm_s()))
+    return {"realtime_factor": seconds / wall, "emulated_s": seconds, "wall_s": wall,
+            "boot_and_home_factor": boot_s / boot_wall, "state": dev.state, "ticks": dev.ticks,
+            "final_speed_mm_s": vmax}

@@ -52,6 +52,19 @@ def gard_py_gpio_read(py, pin):
 
 
 @ffi.def_extern()
+def gard_py_gpio_clock_in(py, sclk_pin, dout_pin, n):
+    d = ffi.from_handle(py)
+    write = d._pin_write[sclk_pin]
+    read = d._pin_read[dout_pin]
+    bits = 0
+    for _ in range(n):
+        write(1)
+        bits = (bits << 1) | (read() & 1)
+        write(0)
+    return bits
+
+
+@ffi.def_extern()
 def gard_py_delay_us(py, us):
     rig = ffi.from_handle(py).rig
     rig.delay_us(us)

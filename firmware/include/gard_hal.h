@@ -104,6 +104,15 @@ typedef struct gard_hal {
      * Nests: critical_exit(ctx, saved) restores exactly what enter saw. */
     uint32_t (*critical_enter)(void *ctx);
     void (*critical_exit)(void *ctx, uint32_t saved);
+
+    /* --- optional fast path (may be NULL) ------------------------------ */
+    /* Clock `n` (1..32) pulses on output `sclk_pin`: each pulse drives it
+     * high, samples input `dout_pin`, drives it low. Returns the samples,
+     * first one in the most significant of the n bits. Exactly the pin
+     * sequence of the bit-banged loop, in one call: a port may implement it
+     * with a peripheral (SPI) or, like the host port, to save per-pin call
+     * overhead. Used by the ADS1232 driver when sclk_delay_us is 0. */
+    uint32_t (*gpio_clock_in)(void *ctx, uint8_t sclk_pin, uint8_t dout_pin, uint8_t n);
 } gard_hal_t;
 
 /*

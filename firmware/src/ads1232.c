@@ -233,6 +233,15 @@ static bool read_word(const gard_fw_ads1232_t *adc, uint8_t ch, uint8_t extra, i
     uint8_t after25 = 1u;
     uint8_t i;
     uint32_t saved = h->critical_enter(h->ctx);
+    if (h->gpio_clock_in != NULL && adc->cfg.sclk_delay_us == 0u) {
+        const uint8_t n = (uint8_t)(24u + extra);
+        const uint32_t bits = h->gpio_clock_in(h->ctx, sclk, dout, n);
+        h->critical_exit(h->ctx, saved);
+        raw = (bits >> extra) & 0xFFFFFFu;
+        after25 = (uint8_t)((bits >> (extra - 1u)) & 1u);
+        *code = (int32_t)(raw ^ 0x800000u) - 0x800000;
+        return after25 != 0u;
+    }
     for (i = 0u; i < 24u; i++) {
         h->gpio_write(h->ctx, sclk, 1u);
         sclk_pulse_half(adc);

@@ -18,6 +18,7 @@ extern "Python+C" uint64_t gard_py_delay_us(void *py, uint32_t us);
 extern "Python+C" int32_t gard_py_can_send(void *py, uint32_t id, uint8_t dlc, const uint8_t *data);
 extern "Python+C" int32_t gard_py_can_receive(void *py, uint32_t *id, uint8_t *dlc, uint8_t *data);
 extern "Python+C" uint32_t gard_py_can_status(void *py);
+extern "Python+C" uint32_t gard_py_gpio_clock_in(void *py, uint8_t sclk_pin, uint8_t dout_pin, uint8_t n);
 
 typedef struct gard_fw_safety_config {
     uint32_t tick_period_us; float soft_min_mm[2]; float soft_max_mm[2]; float soft_tol_mm;

@@ -10,6 +10,7 @@ uint64_t gard_py_delay_us(void *py, uint32_t us);
 int32_t gard_py_can_send(void *py, uint32_t id, uint8_t dlc, const uint8_t *data);
 int32_t gard_py_can_receive(void *py, uint32_t *id, uint8_t *dlc, uint8_t *data);
 uint32_t gard_py_can_status(void *py);
+uint32_t gard_py_gpio_clock_in(void *py, uint8_t sclk_pin, uint8_t dout_pin, uint8_t n);
 
 static gard_host_port_t *port_of(void *ctx)
 {
@@ -61,6 +62,11 @@ static int32_t host_can_receive(void *ctx, gard_hal_can_frame_t *frame)
     return r;
 }
 
+static uint32_t host_gpio_clock_in(void *ctx, uint8_t sclk_pin, uint8_t dout_pin, uint8_t n)
+{
+    return gard_py_gpio_clock_in(port_of(ctx)->py, sclk_pin, dout_pin, n);
+}
+
 static uint32_t host_can_status(void *ctx)
 {
     return gard_py_can_status(port_of(ctx)->py);
@@ -97,6 +103,7 @@ void gard_host_port_init(gard_host_port_t *port, void *py)
     port->hal.watchdog_kick = host_watchdog_kick;
     port->hal.critical_enter = host_critical_enter;
     port->hal.critical_exit = host_critical_exit;
+    port->hal.gpio_clock_in = host_gpio_clock_in;
     port->now_us = 0u;
     port->kicks = 0u;
     port->py = py;
