@@ -15,7 +15,7 @@ cmake -S . -B build/sanitize -DCMAKE_BUILD_TYPE=Debug -DGARD_SANITIZE=ON >/dev/n
 cmake --build build/sanitize -j2
 ctest --test-dir build/sanitize --output-on-failure
 
-bash scripts/analyze.sh
+bash scripts/analyze.sh c_core firmware
 
 # Fuzzing smoke run: each libFuzzer harness for a few seconds over its corpus
 # (new inputs go to a scratch folder; a crash fails the run). Longer runs:
