@@ -70,3 +70,47 @@ if(CMAKE_CROSSCOMPILING AND GARD_FW_QEMU_TESTS)
                      -kernel $<TARGET_FILE:gard_fw_m4_test_${t}>)
   endforeach()
 endif()
+
+# Cross builds: the STM32F405 port (port/stm32f4, docs/firmware.md "STM32F405
+# port"). gard_stm32f405.elf is the device; gard_stm32f405_smoke.elf is the
+# same code with GARD_PORT_QEMU_SMOKE for qemu-system-arm -M netduinoplus2
+# (scripts/target_smoke.sh). scripts/target_size.py reports flash, RAM and
+# the tick's worst-case stack from the ELF and the -fstack-usage files.
+if(CMAKE_CROSSCOMPILING)
+  set(GARD_STM32F4_DIR ${CMAKE_CURRENT_SOURCE_DIR}/port/stm32f4)
+  set(GARD_STM32F4_SOURCES
+      ${GARD_STM32F4_DIR}/startup.c
+      ${GARD_STM32F4_DIR}/clock.c
+      ${GARD_STM32F4_DIR}/hal_stm32f4.c
+      ${GARD_STM32F4_DIR}/bxcan.c
+      ${GARD_STM32F4_DIR}/memory.c
+      ${GARD_STM32F4_DIR}/main.c)
+  # The core's map/spring entry points a host link needs for uploads and
+  # edits (not called by the firmware yet): kept so the flash figure
+  # includes them.
+  set(GARD_STM32F4_CORE_API gard_map_disc gard_map_rect gard_map_polyline gard_map_rom_fan
+      gard_grid_load_bits gard_spring_build gard_spring_update gard_ctrl_set_params)
+  target_compile_options(gard_fw PRIVATE -fstack-usage)
+  target_compile_options(gard_core PRIVATE -fstack-usage)
+
+  function(gard_stm32f4_elf name ldscript)
+    add_executable(${name} ${GARD_STM32F4_SOURCES} ${ARGN})
+    target_include_directories(${name} PRIVATE ${GARD_STM32F4_DIR})
+    target_link_libraries(${name} PRIVATE gard_fw gard_core m)
+    target_compile_options(${name} PRIVATE ${GARD_WARNINGS} ${GARD_FP_FLAGS} -fstack-usage)
+    target_link_options(${name} PRIVATE -nostartfiles -L${GARD_STM32F4_DIR}
+                        -T${GARD_STM32F4_DIR}/${ldscript} -Wl,-Map=${name}.map)
+    foreach(sym ${GARD_STM32F4_CORE_API})
+      target_link_options(${name} PRIVATE -Wl,--undefined=${sym})
+    endforeach()
+    set_target_properties(${name} PROPERTIES SUFFIX ".elf" LINK_DEPENDS
+        "${GARD_STM32F4_DIR}/${ldscript};${GARD_STM32F4_DIR}/stm32f405_sections.ld")
+  endfunction()
+
+  gard_stm32f4_elf(gard_stm32f405 stm32f405.ld)
+  # QEMU 7.2 has no CCM (stm32f405_qemu.ld) and clocks its timer model at a
+  # fixed 1 GHz whatever the RCC says.
+  gard_stm32f4_elf(gard_stm32f405_smoke stm32f405_qemu.ld ${GARD_STM32F4_DIR}/smoke.c)
+  target_compile_definitions(gard_stm32f405_smoke PRIVATE GARD_PORT_QEMU_SMOKE
+                             GARD_PORT_TIM2_CLK_HZ=1000000000u)
+endif()

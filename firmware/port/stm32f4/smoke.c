@@ -1,0 +1,391 @@
+/*
+ * smoke.c - the QEMU boot test of the STM32F405 port (GARD_PORT_QEMU_SMOKE
+ * builds only; scripts/target_smoke.sh runs it on qemu-system-arm -M
+ * netduinoplus2). Output and the exit status go over ARM semihosting.
+ *
+ * What it checks, on the emulated STM32F405 memory map and Cortex-M4F:
+ *  - the start-up code: .data copied, .bss zeroed, the stack in CCM, FPU on;
+ *  - the core's static buffers hold the typical map: a 100 mm-radius circle
+ *    (0.5 mm band) painted into the 0.25 mm map, its 12 mm spring field
+ *    built, and soft-boundary controller steps on it;
+ *  - the tick: N SysTick interrupts call gard_fw_tick, each tick gap measured
+ *    with the TIM2 microsecond clock is 1000 us (the two timers agree), the
+ *    watchdog is kicked once per tick;
+ *  - the firmware's reaction to what QEMU does not model (GPIO reads 0, so
+ *    every ADS1232 DOUT is "stuck low"; CAN registers read 0, so the
+ *    mailboxes never empty): it must stop the device (PROTECTIVE_STOP,
+ *    drive enable off) with no timing fault.
+ */
+#include <math.h>
+#include <stddef.h>
+
+#include "gard_fw.h"
+#include "gard_stm32f4_port.h"
+#include "stm32f405_regs.h"
+
+extern uint32_t _sstack, _estack; /* stm32f405_sections.ld */
+
+#define SMOKE_TICKS 100u
+#define CIRCLE_POINTS 720u
+#define PROBE_STEPS 1000u
+
+/* --- semihosting ---------------------------------------------------------- */
+
+#define SYS_WRITE0 0x04
+#define SYS_GET_CMDLINE 0x15
+#define SYS_EXIT 0x18
+#define ADP_STOPPED_APPLICATION_EXIT 0x20026
+#define ADP_STOPPED_RUNTIME_ERROR 0x20023
+
+static int semihost(int op, const void *arg)
+{
+    register int r0 __asm__("r0") = op;
+    register const void *r1 __asm__("r1") = arg;
+    __asm__ volatile("bkpt 0xab" : "+r"(r0) : "r"(r1) : "memory");
+    return r0;
+}
+
+__attribute__((noreturn)) static void smoke_exit(int ok)
+{
+    (void)semihost(SYS_EXIT, (const void *)(uintptr_t)(ok ? ADP_STOPPED_APPLICATION_EXIT
+                                                          : ADP_STOPPED_RUNTIME_ERROR));
+    for (;;) {
+    }
+}
+
+/* The main loop's sleep. Default: no WFI, so that QEMU's -icount
+ * shift=3,sleep=off gives deterministic time (with WFI it coalesces two
+ * SysTick periods into one wake-up: 2000 us gaps, an emulator artefact).
+ * "wfi" on QEMU's -append line: the device's WFI loop, in real time. */
+static int s_wfi = -1;
+
+int gard_port_smoke_use_wfi(void)
+{
+    if (s_wfi < 0) {
+        static char cmd[96];
+        struct {
+            char *buf;
+            int len;
+        } arg = {cmd, (int)sizeof cmd - 1};
+        int i;
+        s_wfi = 0;
+        if (semihost(SYS_GET_CMDLINE, &arg) == 0) {
+            for (i = 0; i + 2 < arg.len; i++) {
+                if (cmd[i] == 'w' && cmd[i + 1] == 'f' && cmd[i + 2] == 'i') {
+                    s_wfi = 1;
+                }
+            }
+        }
+    }
+    return s_wfi;
+}
+
+/* --- a line of text --------------------------------------------------------- */
+
+typedef struct line {
+    char buf[200];
+    uint32_t n;
+} line_t;
+
+static line_t s_line;
+
+static void put_s(const char *s)
+{
+    while (*s != '\0' && s_line.n + 2u < sizeof s_line.buf) {
+        s_line.buf[s_line.n++] = *s++;
+    }
+}
+
+static void put_u(uint32_t v)
+{
+    char tmp[11];
+    uint32_t k = 0u;
+    do {
+        tmp[k++] = (char)('0' + (char)(v % 10u));
+        v /= 10u;
+    } while (v != 0u);
+    while (k != 0u && s_line.n + 2u < sizeof s_line.buf) {
+        s_line.buf[s_line.n++] = tmp[--k];
+    }
+}
+
+static void put_i(int32_t v)
+{
+    if (v < 0) {
+        put_s("-");
+        put_u((uint32_t)(-(v + 1)) + 1u);
+    } else {
+        put_u((uint32_t)v);
+    }
+}
+
+static void put_x(uint32_t v)
+{
+    static const char hex[] = "0123456789abcdef";
+    int s;
+    put_s("0x");
+    for (s = 28; s >= 0; s -= 4) {
+        char c[2] = {hex[(v >> (uint32_t)s) & 0xFu], '\0'};
+        put_s(c);
+    }
+}
+
+/* mm with 3 decimals */
+static void put_mm(float v)
+{
+    int32_t m = (int32_t)(v * 1000.0f + (v < 0.0f ? -0.5f : 0.5f));
+    uint32_t a;
+    put_s(m < 0 ? "-" : "");
+    a = (uint32_t)(m < 0 ? -m : m);
+    put_u(a / 1000u);
+    put_s(".");
+    put_u(a / 100u % 10u);
+    put_u(a / 10u % 10u);
+    put_u(a % 10u);
+}
+
+static void flush(void)
+{
+    s_line.buf[s_line.n++] = '\n';
+    s_line.buf[s_line.n] = '\0';
+    (void)semihost(SYS_WRITE0, s_line.buf);
+    s_line.n = 0u;
+}
+
+static uint32_t s_failures;
+
+static void check(int ok, const char *what)
+{
+    put_s(ok ? "PASS " : "FAIL ");
+    put_s(what);
+    flush();
+    if (!ok) {
+        s_failures++;
+    }
+}
+
+/* --- start-up and the core's memory ----------------------------------------- */
+
+static volatile uint32_t s_data_word = 0x600DDA7Au; /* .data: copied from flash */
+static volatile uint32_t s_bss_word;                /* .bss: zeroed             */
+static float s_circle[2u * (CIRCLE_POINTS + 1u)];
+static gard_ctrl_t s_probe;
+static uint32_t s_begin_us;
+
+static void probe_core(gard_port_core_t *core)
+{
+    gard_rect_t touched;
+    gard_ctrl_params_t params;
+    gard_ctrl_input_t in;
+    gard_ctrl_output_t out;
+    uint32_t i, t0, map_us, field_us, step_us, bad = 0u, in_zone = 0u;
+    gard_status_t st_map, st_field;
+    const float pos0[2] = {425.0f, 275.0f}; /* on the circle */
+
+    for (i = 0u; i <= CIRCLE_POINTS; i++) {
+        const float a = 6.2831853f * (float)i / (float)CIRCLE_POINTS;
+        s_circle[2u * i] = 325.0f + 100.0f * cosf(a);
+        s_circle[2u * i + 1u] = 275.0f + 100.0f * sinf(a);
+    }
+    t0 = gard_port_us32();
+    st_map = gard_map_polyline(&core->map, s_circle, CIRCLE_POINTS + 1u, 0.5f, 1u, &touched);
+    map_us = gard_port_us32() - t0;
+    t0 = gard_port_us32();
+    st_field = gard_spring_build(&core->field, &core->map, core->scratch, core->scratch_bytes);
+    field_us = gard_port_us32() - t0;
+
+    put_s("map: circle r 100 mm band 0.5 mm on 2600x2200 cells: ");
+    put_u(core->map.grid.used);
+    put_s("/");
+    put_u(core->map.grid.slots);
+    put_s(" tiles, ");
+    put_u((uint32_t)gard_map_bytes_used(&core->map));
+    put_s(" B, ");
+    put_u(map_us);
+    put_s(" us");
+    flush();
+    put_s("spring field 12 mm at 1 mm: ");
+    put_u(core->field.grid.used);
+    put_s("/");
+    put_u(core->field.grid.slots);
+    put_s(" tiles, ");
+    put_u(field_us);
+    put_s(" us; ring cache r ");
+    put_u(core->rings.r_min);
+    put_s("..");
+    put_u(core->rings.r_max);
+    flush();
+    check(st_map == GARD_OK && st_field == GARD_OK && core->field.valid == 1,
+          "circle map and spring field fit the static buffers");
+
+    gard_ctrl_default_params(&params);
+    (void)gard_ctrl_init(&s_probe, &params, &core->map, &core->field, &core->rings);
+    (void)gard_ctrl_set_mode(&s_probe, GARD_MODE_AAN_SOFT, pos0);
+    in.pos_mm[0] = pos0[0];
+    in.pos_mm[1] = pos0[1];
+    in.vel_mm_s[0] = 0.0f;
+    in.vel_mm_s[1] = 0.0f;
+    in.force_n[0] = 8.0f; /* pushing outward, into the spring zone */
+    in.force_n[1] = 2.0f;
+    in.dt_s = 0.001f;
+    t0 = gard_port_us32();
+    for (i = 0u; i < PROBE_STEPS; i++) {
+        if (gard_ctrl_step(&s_probe, &in, &out) != GARD_OK || !isfinite(out.v_mm_s[0]) ||
+            !isfinite(out.v_mm_s[1])) {
+            bad++;
+        }
+        in_zone += (out.flags & GARD_FLAG_IN_ZONE) != 0u ? 1u : 0u;
+        in.pos_mm[0] += out.v_mm_s[0] * in.dt_s;
+        in.pos_mm[1] += out.v_mm_s[1] * in.dt_s;
+        in.vel_mm_s[0] = out.v_mm_s[0];
+        in.vel_mm_s[1] = out.v_mm_s[1];
+    }
+    step_us = gard_port_us32() - t0;
+    put_s("AAN soft boundary, ");
+    put_u(PROBE_STEPS);
+    put_s(" steps: ");
+    put_u(step_us);
+    put_s(" us in all, ");
+    put_u(in_zone);
+    put_s(" in the zone, end at (");
+    put_mm(in.pos_mm[0]);
+    put_s(", ");
+    put_mm(in.pos_mm[1]);
+    put_s(") mm");
+    flush();
+    check(bad == 0u && in_zone > 0u, "controller steps on the map: ok and finite");
+}
+
+void gard_port_smoke_begin(gard_port_core_t *core, gard_fw_status_t can_init)
+{
+    uintptr_t sp;
+    __asm__ volatile("mov %0, sp" : "=r"(sp));
+    put_s(gard_port_smoke_use_wfi() ? "gard stm32f405 smoke (WFI main loop)"
+                                    : "gard stm32f405 smoke (polling main loop)");
+    put_s(": main reached, reset flags ");
+    put_x(gard_port_reset_flags());
+    put_s(", sp ");
+    put_x((uint32_t)sp);
+    put_s(", CAN init ");
+    put_i((int32_t)can_init);
+    put_s(" (QEMU has no bxCAN: ETIMEOUT = -5 expected)");
+    flush();
+    check(s_data_word == 0x600DDA7Au && s_bss_word == 0u, ".data copied and .bss zeroed");
+    check(sp > (uintptr_t)&_sstack && sp <= (uintptr_t)&_estack,
+          "stack in its own region (CCM on the device; QEMU 7.2 has no CCM)");
+    check((SCB_CPACR & SCB_CPACR_CP10_CP11_FULL) == SCB_CPACR_CP10_CP11_FULL, "FPU enabled");
+    probe_core(core);
+    s_begin_us = gard_port_us32();
+}
+
+/* --- the ticks ------------------------------------------------------------------ */
+
+typedef struct tick_stats {
+    uint32_t ticks;
+    uint32_t gap_min, gap_max;
+    uint32_t dur_max;
+} tick_stats_t;
+
+static tick_stats_t s_ticks = {0u, 0xFFFFFFFFu, 0u, 0u};
+
+static void report(gard_fw_t *fw)
+{
+    const gard_fw_telemetry_t *t = gard_fw_telemetry(fw);
+    uint32_t mask = 0u;
+    gard_fw_fault_t first = GARD_FW_FAULT_NONE;
+    gard_port_can_stats_t cs;
+    uint32_t f;
+    const uint32_t stack_used = gard_port_stack_size() - gard_port_stack_unused();
+    const uint32_t timing = GARD_FW_FAULT_BIT(GARD_FW_FAULT_TICK_MISSED) |
+                            GARD_FW_FAULT_BIT(GARD_FW_FAULT_TICK_OVERRUN);
+
+    (void)gard_fw_faults(fw, &mask, &first);
+    gard_port_can_stats(&cs);
+    put_s("ticks ");
+    put_u(s_ticks.ticks);
+    put_s(" in ");
+    put_u(gard_port_us32() - s_begin_us);
+    put_s(" us; gap min ");
+    put_u(s_ticks.gap_min);
+    put_s(" max ");
+    put_u(s_ticks.gap_max);
+    put_s(" us; tick duration max ");
+    put_u(s_ticks.dur_max);
+    put_s(" us; watchdog kicks ");
+    put_u(gard_port_watchdog_kicks());
+    flush();
+    put_s("state ");
+    put_s(gard_fw_state_name(gard_fw_state(fw)));
+    put_s(", first fault ");
+    put_s(gard_fw_fault_name(first));
+    put_s(", faults");
+    for (f = 1u; f < (uint32_t)GARD_FW_FAULT_COUNT; f++) {
+        if ((mask & GARD_FW_FAULT_BIT(f)) != 0u) {
+            put_s(" ");
+            put_s(gard_fw_fault_name((gard_fw_fault_t)f));
+        }
+    }
+    flush();
+    put_s("can: tx queued ");
+    put_u(cs.tx_frames);
+    put_s(", tx refused (ring full) ");
+    put_u(cs.tx_full);
+    put_s(", rx ");
+    put_u(cs.rx_frames);
+    put_s("; stack used ");
+    put_u(stack_used);
+    put_s(" of ");
+    put_u(gard_port_stack_size());
+    put_s(" B (painted high-water mark)");
+    flush();
+
+    check(s_ticks.ticks == SMOKE_TICKS && t != NULL && t->tick + 1u == SMOKE_TICKS,
+          "SysTick drove gard_fw_tick 100 times");
+    check(gard_port_watchdog_kicks() == SMOKE_TICKS, "watchdog kicked once per tick");
+    if (!gard_port_smoke_use_wfi()) {
+        /* a tick waits for a poll in progress (interrupts masked): jitter */
+        check(s_ticks.gap_min >= 950u && s_ticks.gap_max <= 1050u &&
+                  gard_port_us32() - s_begin_us >= 99000u &&
+                  gard_port_us32() - s_begin_us <= 101000u,
+              "tick gap 1000 +- 50 us on the TIM2 clock (SysTick and TIM2 agree)");
+        check((mask & timing) == 0u, "no tick timing fault");
+    } else {
+        put_s("(real-time run: gaps follow the host's scheduling, not checked)");
+        flush();
+    }
+    check(gard_fw_state(fw) == GARD_FW_STATE_PROTECTIVE_STOP && !fw->drive_enable,
+          "absent ADC/CAN hardware stops the device, drive enable off");
+    check(stack_used < gard_port_stack_size(), "stack within its CCM region");
+    put_s(s_failures == 0u ? "SMOKE OK" : "SMOKE FAILED: ");
+    if (s_failures != 0u) {
+        put_u(s_failures);
+        put_s(" check(s)");
+    }
+    flush();
+    smoke_exit(s_failures == 0u);
+}
+
+void gard_port_smoke_after_tick(void *fw_)
+{
+    gard_fw_t *fw = (gard_fw_t *)fw_;
+    const gard_fw_telemetry_t *t = gard_fw_telemetry(fw);
+    s_ticks.ticks++;
+    if (s_ticks.ticks > 1u) {
+        s_ticks.gap_min = t->tick_gap_us < s_ticks.gap_min ? t->tick_gap_us : s_ticks.gap_min;
+        s_ticks.gap_max = t->tick_gap_us > s_ticks.gap_max ? t->tick_gap_us : s_ticks.gap_max;
+        s_ticks.dur_max =
+            t->tick_duration_us > s_ticks.dur_max ? t->tick_duration_us : s_ticks.dur_max;
+    }
+    if (s_ticks.ticks == SMOKE_TICKS) {
+        report(fw);
+    }
+}
+
+void gard_port_smoke_fatal(uint32_t code)
+{
+    put_s("FATAL ");
+    put_u(code);
+    put_s(" (1 clock, 2 memory, 3 firmware init, 4 hard fault, 5 unexpected interrupt)");
+    flush();
+    smoke_exit(0);
+}

@@ -1,0 +1,95 @@
+/*
+ * startup.c - reset and exception entry of the STM32F405 port: the vector
+ * table (16 Cortex-M4 entries + 82 STM32F405 interrupts), FPU on, .data
+ * copied from flash, .bss zeroed, the CCM stack painted for the high-water
+ * mark, then main(). Any exception or interrupt without a handler is a
+ * fault: DRIVE_ENABLE low, wait for the watchdog (gard_port_fatal).
+ */
+#include <stdint.h>
+
+#include "gard_stm32f4_port.h"
+#include "stm32f405_regs.h"
+
+/* From stm32f405.ld. */
+extern uint32_t _sidata, _sdata, _edata, _sbss, _ebss, _sstack, _estack;
+
+int main(void);
+
+#define STACK_PAINT 0xA5A5A5A5u
+
+typedef void (*gard_vector_t)(void);
+
+#define D Default_Handler
+#define D8 D, D, D, D, D, D, D, D
+
+__attribute__((section(".isr_vector"), used)) static const gard_vector_t
+    k_vectors[16u + STM32_IRQ_COUNT] = {
+        /* Cortex-M4: initial SP, reset, NMI (the clock security system on
+         * the STM32), HardFault, MemManage, BusFault, UsageFault, 4
+         * reserved, SVCall, DebugMonitor, reserved, PendSV, SysTick. */
+        (gard_vector_t)(uintptr_t)&_estack, Reset_Handler, HardFault_Handler,
+        HardFault_Handler, HardFault_Handler, HardFault_Handler, HardFault_Handler, 0, 0,
+        0, 0, D, D, 0, D, SysTick_Handler,
+        /* IRQ 0..15 */ D8, D8,
+        /* IRQ 16..18 */ D, D, D,
+        /* IRQ 19 */ CAN1_TX_IRQHandler,
+        /* IRQ 20 */ CAN1_RX0_IRQHandler,
+        /* IRQ 21..23 */ D, D, D,
+        /* IRQ 24..79 */ D8, D8, D8, D8, D8, D8, D8,
+        /* IRQ 80..81 */ D, D};
+
+#undef D8
+#undef D
+
+void Reset_Handler(void)
+{
+    volatile uint32_t *dst;
+    const uint32_t *src;
+    uintptr_t sp;
+
+    /* CP10/CP11 full access before any floating-point instruction. */
+    SCB_CPACR |= SCB_CPACR_CP10_CP11_FULL;
+    __asm__ volatile("dsb\n\tisb" ::: "memory");
+    SCB_VTOR = (uint32_t)(uintptr_t)k_vectors;
+
+    src = &_sidata;
+    for (dst = &_sdata; dst < &_edata; dst++) {
+        *dst = *src++;
+    }
+    for (dst = &_sbss; dst < &_ebss; dst++) {
+        *dst = 0u;
+    }
+    /* Paint the stack below the current frame (with a margin) so that
+     * gard_port_stack_unused() can report the measured high-water mark. */
+    __asm__ volatile("mov %0, sp" : "=r"(sp));
+    for (dst = &_sstack; (uintptr_t)dst < sp - 64u; dst++) {
+        *dst = STACK_PAINT;
+    }
+
+    (void)main();
+    gard_port_fatal(0u);
+}
+
+uint32_t gard_port_stack_unused(void)
+{
+    const volatile uint32_t *p = &_sstack;
+    while (p < &_estack && *p == STACK_PAINT) {
+        p++;
+    }
+    return (uint32_t)((uintptr_t)p - (uintptr_t)&_sstack);
+}
+
+uint32_t gard_port_stack_size(void)
+{
+    return (uint32_t)((uintptr_t)&_estack - (uintptr_t)&_sstack);
+}
+
+void HardFault_Handler(void)
+{
+    gard_port_fatal(GARD_PORT_FATAL_HARDFAULT);
+}
+
+void Default_Handler(void)
+{
+    gard_port_fatal(GARD_PORT_FATAL_UNEXPECTED_IRQ);
+}
