@@ -355,8 +355,10 @@ class ControlParams:
     workspace_max_mm: tuple = (650.0, 550.0)
     lookahead_s: float = 0.02
     recovery_speed_mm_s: float = 10.0
-    brake_mm_s2: float = 1600.0  # IEVC braking radius deceleration (0 = off)
+    brake_mm_s2: float = 1600.0  # IEVC braking radius: stopping distance at this decel (0 = off)
+    wall_decel_mm_s2: float = 400.0  # slow down toward area walls ahead, a_max / 4 (0 = off)
     ievc_variant: str = "subcell"  # or "paper"
+    ievc_centerline: bool = True  # free motion: aim at a band's centre line (areas: best candidate)
     path_speed_mm_s: float = 20.0
     path_dir: tuple = (1.0, 0.0)
     path_centerline: bool = True  # Powered/guided aim at the band's centre line
@@ -383,7 +385,9 @@ class ControlParams:
         p.ievc.lookahead_s = self.lookahead_s
         p.ievc.recovery_speed_mm_s = self.recovery_speed_mm_s
         p.ievc.brake_mm_s2 = self.brake_mm_s2
+        p.ievc.wall_decel_mm_s2 = self.wall_decel_mm_s2
         p.ievc.variant = 0 if self.ievc_variant == "subcell" else 1
+        p.ievc.centerline = int(bool(self.ievc_centerline))
         p.path_speed_mm_s = self.path_speed_mm_s
         p.path_dir = list(self.path_dir)
         p.path_centerline = int(bool(self.path_centerline))

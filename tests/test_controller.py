@@ -75,4 +75,7 @@ def test_soft_mode_lets_the_user_into_the_zone_but_not_past_it():
     tr = c.run(4000, 0.001, (80, 50), extra_force_n=np.tile([0.0, 40.0], (4000, 1)))
     y = tr.pos_mm[:, 1]
     assert y.max() > 51.0  # left the band: a soft boundary
-    assert y.max() <= 50.5 + 6.0 + 0.3  # the zone's outer edge is a hard wall
+    # the zone's outer edge (field < 255, around the band and the disc) is a hard wall
+    zone = MotionRestrictionMap.from_mask(SPRING.to_array() < 255, MAP.res_mm)
+    from pygard import metrics
+    assert metrics.distance_outside(zone, tr.pos_mm).max() <= 0.3

@@ -11,10 +11,10 @@ from pygard.errors import GardInvalidArgument, check
 RINGS = RingCache(2, 40)
 
 
-def ievc(m, p, v, lookahead=0.02, variant=0, brake=1600.0, centerline=0):
+def ievc(m, p, v, lookahead=0.02, variant=0, brake=1600.0, centerline=0, wall=800.0):
     prm = ffi.new("gard_ievc_params_t *", {"lookahead_s": lookahead, "recovery_speed_mm_s": 10.0,
-                                            "brake_mm_s2": brake, "variant": variant,
-                                            "centerline": centerline})
+                                            "brake_mm_s2": brake, "wall_decel_mm_s2": wall,
+                                            "variant": variant, "centerline": centerline})
     view = lib.gard_view_of_map(m._c)
     out = ffi.new("float[2]")
     flags = ffi.new("uint32_t *")

@@ -22,8 +22,9 @@ void gard_ctrl_default_params(gard_ctrl_params_t *p)
     p->ievc.lookahead_s = 0.02f;
     p->ievc.recovery_speed_mm_s = 10.0f;
     p->ievc.brake_mm_s2 = 1600.0f;
+    p->ievc.wall_decel_mm_s2 = 400.0f; /* a_max / 4: see gard_ievc.h */
     p->ievc.variant = GARD_IEVC_SUBCELL;
-    p->ievc.centerline = 0u;
+    p->ievc.centerline = 1u;
     p->path_centerline = 1u;
     p->path_speed_mm_s = 20.0f;
     p->path_dir[0] = 1.0f;

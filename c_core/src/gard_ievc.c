@@ -147,12 +147,13 @@ gard_view_t gard_view_of_map(const gard_map_t *m)
 gard_status_t gard_ievc_params_check(const gard_ievc_params_t *p)
 {
     if (p == NULL || !gard_finite(p->lookahead_s) || !gard_finite(p->recovery_speed_mm_s) ||
-        !gard_finite(p->brake_mm_s2)) {
+        !gard_finite(p->brake_mm_s2) || !gard_finite(p->wall_decel_mm_s2)) {
         return GARD_EINVAL;
     }
     if (!(p->lookahead_s > 0.0f && p->lookahead_s <= 1.0f) ||
         !(p->recovery_speed_mm_s >= 0.0f && p->recovery_speed_mm_s <= 1000.0f) ||
         !(p->brake_mm_s2 >= 0.0f && p->brake_mm_s2 <= 1.0e5f) ||
+        !(p->wall_decel_mm_s2 >= 0.0f && p->wall_decel_mm_s2 <= 1.0e5f) ||
         p->variant > (uint32_t)GARD_IEVC_PAPER || p->centerline > 1u) {
         return GARD_ERANGE;
     }
@@ -210,12 +211,14 @@ static int32_t walk_forward(const gard_ring_point_t *p, uint32_t n, const gard_v
 
 /* Middle of the run of permitted ring points around index i (the arc where
  * the circle crosses a trajectory band): the circle meets the band's centre
- * line there. Returns i when the run is longer than CENTERLINE_MAX_RUN on a
- * side (an area), so the cost is bounded by 2 * CENTERLINE_MAX_RUN lookups. */
+ * line there. *band = 0 and i returned when the run is longer than
+ * CENTERLINE_MAX_RUN on a side (an area), so the cost is bounded by
+ * 2 * CENTERLINE_MAX_RUN lookups. */
 static uint32_t run_middle(const gard_ring_point_t *p, uint32_t n, const gard_view_t *view,
-                           int32_t cx, int32_t cy, uint32_t i)
+                           int32_t cx, int32_t cy, uint32_t i, int *band)
 {
     uint32_t side[2] = {0u, 0u};
+    *band = 0;
     for (uint32_t s = 0; s < 2u; s++) {
         while (side[s] <= CENTERLINE_MAX_RUN && side[s] < n / 2u) {
             const uint32_t k = s == 0u ? (i + n - side[s] - 1u) % n : (i + side[s] + 1u) % n;
@@ -228,9 +231,33 @@ static uint32_t run_middle(const gard_ring_point_t *p, uint32_t n, const gard_vi
             return i;
         }
     }
+    *band = 1;
     /* The middle of [i - lo, i + hi]. */
     const int32_t off = ((int32_t)side[1] - (int32_t)side[0]) / 2;
     return (uint32_t)(((int32_t)i + (int32_t)n + off) % (int32_t)n);
+}
+
+/* Speed at which the end-effector can still stop, braking at decel, before
+ * the first prohibited cell on the ray from (fx, fy) along (dx, dy) (cell
+ * units), looking no farther than `reach` cells. Binary search on the ray:
+ * O(log reach) lookups. Returns INFINITY when the whole reach is free. */
+static float ray_stop_speed(const gard_view_t *view, float fx, float fy, float dx, float dy,
+                            float reach, float decel_cells, float res_mm)
+{
+    if (gard_view_permitted(view, gard_floor_i32(fx + dx * reach), gard_floor_i32(fy + dy * reach))) {
+        return INFINITY;
+    }
+    float free = 0.0f;
+    float blocked = reach;
+    for (int it = 0; it < 8 && blocked - free > 0.5f; it++) {
+        const float t = 0.5f * (free + blocked);
+        if (gard_view_permitted(view, gard_floor_i32(fx + dx * t), gard_floor_i32(fy + dy * t))) {
+            free = t;
+        } else {
+            blocked = t;
+        }
+    }
+    return sqrtf(2.0f * decel_cells * free) * res_mm;
 }
 
 /* Best-aligned permitted point on one ring, any alignment; -1 if none. */
@@ -315,16 +342,33 @@ gard_status_t gard_ievc_step(const gard_ievc_params_t *params, const gard_ring_c
     float dy;
     if (best >= 0) {
         uint32_t target = (uint32_t)best;
-        if (params->centerline) {
-            const uint32_t mid = run_middle(ring, n, view, cx, cy, target);
+        int band = 0;
+        if (params->centerline || params->wall_decel_mm_s2 > 0.0f) {
+            const uint32_t mid = run_middle(ring, n, view, cx, cy, target, &band);
             /* Keep the middle only while it is still ahead. */
-            if (vx * ring[mid].ux + vy * ring[mid].uy > 0.0f) {
+            if (params->centerline && vx * ring[mid].ux + vy * ring[mid].uy > 0.0f) {
                 target = mid;
             }
         }
         aim(params->variant, &ring[target], cx, cy, fx, fy, &dx, &dy);
         const float proj = vx * dx + vy * dy;
-        const float m = proj > 0.0f ? proj : 0.0f;
+        float m = proj > 0.0f ? proj : 0.0f;
+        if (!band && params->wall_decel_mm_s2 > 0.0f && m > 0.0f) {
+            /* Free motion in an area: slow down toward a wall ahead so the
+             * drives can stop before it (the circle only steers). */
+            const float decel = params->wall_decel_mm_s2 * map->inv_res; /* cells/s^2 */
+            const float stop = speed * speed / (2.0f * params->wall_decel_mm_s2) * map->inv_res;
+            if (stop > 1.0f) {
+                /* Along V: the momentum the drives must shed is V's, whatever
+                 * direction the circle now points to. */
+                const float v_stop = ray_stop_speed(view, fx, fy, vx / speed, vy / speed,
+                                                    gard_clampf(stop, 1.0f, 1.0e5f), decel,
+                                                    map->res_mm);
+                if (v_stop < m) {
+                    m = v_stop;
+                }
+            }
+        }
         v_out_mm_s[0] = m * dx;
         v_out_mm_s[1] = m * dy;
         if (m == 0.0f) {

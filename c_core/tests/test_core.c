@@ -154,7 +154,7 @@ static void test_ievc(void)
     /* A horizontal band y in [20, 21] mm. */
     CHECK(gard_map_rect(&m, 2.0f, 20.0f, 62.0f, 21.0f, 1u, NULL) == GARD_OK);
     const gard_view_t view = gard_view_of_map(&m);
-    const gard_ievc_params_t prm = {0.02f, 10.0f, 0.0f, GARD_IEVC_SUBCELL, 0u};
+    const gard_ievc_params_t prm = {0.02f, 10.0f, 0.0f, 0.0f, GARD_IEVC_SUBCELL, 0u};
     float out[2];
     uint32_t flags = 0;
     /* Along the band, slightly diagonal: output bends onto the band, no faster. */

@@ -48,7 +48,8 @@ typedef struct { ...; } gard_view_t;
 gard_view_t gard_view_of_map(const gard_map_t *m);
 
 typedef struct {
-    float lookahead_s; float recovery_speed_mm_s; float brake_mm_s2; uint32_t variant;
+    float lookahead_s; float recovery_speed_mm_s; float brake_mm_s2; float wall_decel_mm_s2;
+    uint32_t variant;
     uint32_t centerline;
 } gard_ievc_params_t;
 gard_status_t gard_ievc_params_check(const gard_ievc_params_t *p);

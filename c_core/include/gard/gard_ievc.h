@@ -11,9 +11,22 @@
  *  - Radius: r = round(max(|V| * lookahead_s, |V|^2 / (2 brake_mm_s2)) / res)
  *    clamped to the ring cache's [r_min, r_max] (r_min >= 1, default 2), so
  *    a slow but moving end-effector still has a circle and nothing divides
- *    by zero. The braking term makes the circle reach at least as far as the
- *    drives need to stop at their acceleration limit: a wall (or the end of
- *    a line) that IEVC sees is one the end-effector can stop before. |V| below
+ *    by zero. The braking term makes the circle reach at least the stopping
+ *    distance at the drives' acceleration limit (brake_mm_s2 = a_max): a wall
+ *    head-on or the end of a line that IEVC sees is one it can stop before.
+ *    The circle steers, so it must stay short on curves: a pursuit point R
+ *    ahead on a circle of radius r cuts inside by about R^2 / (2 r) (1.3 mm
+ *    for R = 16 mm on r = 100 mm, measured).
+ *  - Walls met at an angle (free motion in an area, not on a band): turning
+ *    along the wall needs the velocity toward it shed at up to |V|^2 / R,
+ *    more than a_max for a short R. So when the permitted arc is an area's,
+ *    the output speed is also capped at sqrt(2 a_w d), d = free distance
+ *    ahead along V (the momentum the drives must shed; ray, binary search,
+ *    <= 9 lookups), a_w = wall_decel_mm_s2 (default a_max / 4: the turn, the
+ *    drives' lag and the 80 Hz force sampling share the rest). Measured in
+ *    HIL on a ROM map with the patient pushing at up to 160 mm/s: without
+ *    the cap 1.97 mm beyond the wall, a_max / 2 0.24 mm, a_max / 4 0.08 mm,
+ *    at a 3 % lower mean speed. |V| below
  *    GARD_IEVC_SPEED_EPS_MM_S means "no motion requested": output 0.
  *  - Look-ahead: the paper's G_v is lookahead_s here (seconds); it must be
  *    several control periods (default 20 ms at 1 kHz) and sets the time
@@ -123,6 +136,7 @@ typedef struct {
     float lookahead_s;          /* (0, 1]; circle radius = |V| * lookahead */
     float recovery_speed_mm_s;  /* [0, 1000]; speed cap while RECOVERING */
     float brake_mm_s2;          /* [0, 1e5]; deceleration for the braking radius, 0 = off */
+    float wall_decel_mm_s2;     /* [0, 1e5]; braking toward area walls ahead, 0 = off */
     uint32_t variant;           /* gard_ievc_variant_t */
     uint32_t centerline;        /* 1: aim at the middle of the permitted arc */
 } gard_ievc_params_t;
