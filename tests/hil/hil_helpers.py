@@ -1,0 +1,387 @@
+"""HIL test equipment: the C firmware (host port) on the emulated rig.
+
+Everything here is test equipment layered over the public pieces of
+``pygard.hil.EmulatedDevice`` and ``emulator.rig.Rig``:
+
+* :class:`HilDevice` records, every firmware tick, the firmware's telemetry
+  record *plus* what the base class does not keep (controlword/statusword,
+  CiA 402 drive states, homing phases, the DRIVE_ENABLE pin as the rig sees
+  it, the emulator's true position and velocity, the tick counter), so a
+  test can line up "fault bit appears" with "targets 0, relay open, quick
+  stop" tick by tick;
+* a CAN wire monitor keeps the RPDO1 frames that actually completed on the
+  bus (what the drives were told, not what the firmware meant to say);
+* fixtures build a booted, homed device (about 6 emulated s, ~0.3 s wall).
+
+The whole directory is budgeted at well under 90 s wall: every test keeps
+its emulated time to a few seconds beyond the boot.
+"""
+from __future__ import annotations
+
+import os
+import sys
+from dataclasses import dataclass
+from typing import Callable, Optional
+
+import numpy as np
+
+_ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+if _ROOT not in sys.path:
+    sys.path.insert(0, _ROOT)
+
+from emulator import contract  # noqa: E402
+from emulator.rig import Rig, RigConfig  # noqa: E402
+from pygard._gard import ffi, lib  # noqa: E402
+from pygard.hil import STATES, EmulatedDevice  # noqa: E402
+
+# -- constants of the firmware / contract the tests check against ----------------
+SOFT_MIN = np.array([2.0, 2.0])          # firmware config safety.soft_min_mm (default)
+SOFT_MAX = np.array([648.0, 548.0])      # safety.soft_max_mm
+PIN_DRIVE_ENABLE = contract.DRIVE_ENABLE  # 12
+CW_DISABLE_VOLTAGE = 0x0000
+CW_QUICK_STOP = 0x0002
+CW_ENABLE_OPERATION = 0x000F
+STOP_CONTROLWORDS = (CW_QUICK_STOP, CW_DISABLE_VOLTAGE)
+GARD_FW_OK = 0
+GARD_FW_ESTATE = -4
+
+STATE = {name: i for i, name in enumerate(STATES)}
+HOMING_PHASES = ["idle", "seek", "backoff", "latch", "pulloff", "done", "alarm"]
+HOMING = {name: i for i, name in enumerate(HOMING_PHASES)}
+CIA402_STATES = ["unknown", "not_ready", "switch_on_disabled", "ready_to_switch_on", "switched_on",
+                 "operation_enabled", "quick_stop_active", "fault_reaction", "fault"]
+CIA402 = {name: i for i, name in enumerate(CIA402_STATES)}
+
+FAULT_BIT = {}
+for _f in range(1, 32):
+    _name = ffi.string(lib.gard_fw_fault_name(_f)).decode()
+    if _name == "?":
+        break
+    FAULT_BIT[_name] = 1 << (_f - 1)
+
+_COLS = ["tick", "t_us", "state", "first_fault", "faults", "motion_flags",
+         "pos_x", "pos_y", "vel_x", "vel_y", "tgt_x", "tgt_y", "fx", "fy", "fz", "force_age_us",
+         "sw_x", "sw_y", "cw_x", "cw_y", "ds_x", "ds_y", "hp_x", "hp_y", "tick_gap_us",
+         "enable_pin", "true_x", "true_y", "true_vx", "true_vy"]
+
+
+@dataclass
+class Tel:
+    """Per-tick record: one row per firmware tick (numpy arrays)."""
+
+    tick: np.ndarray
+    t_us: np.ndarray
+    state: np.ndarray
+    first_fault: np.ndarray
+    faults: np.ndarray
+    motion_flags: np.ndarray
+    pos_mm: np.ndarray          # firmware's (homed) position, (n, 2)
+    vel_mm_s: np.ndarray        # drive velocity actual (TPDO2), (n, 2)
+    target_mm_s: np.ndarray     # target sent in that tick, (n, 2)
+    force_n: np.ndarray         # (n, 3)
+    force_age_us: np.ndarray
+    statusword: np.ndarray      # (n, 2)
+    controlword: np.ndarray     # (n, 2) sent in that tick
+    drive_state: np.ndarray     # (n, 2) CiA 402 state as decoded by the firmware
+    homing_phase: np.ndarray    # (n, 2)
+    tick_gap_us: np.ndarray
+    enable_pin: np.ndarray      # DRIVE_ENABLE as the rig sees it at the end of the tick
+    true_pos_mm: np.ndarray     # emulator's exact axis position, (n, 2)
+    true_vel_mm_s: np.ndarray   # emulator's exact axis velocity, (n, 2)
+
+    def __len__(self):
+        return len(self.t_us)
+
+    @classmethod
+    def from_rows(cls, rows) -> "Tel":
+        a = np.array(rows, dtype=np.float64).reshape(-1, len(_COLS))
+        c = {n: a[:, i] for i, n in enumerate(_COLS)}
+
+        def i(n):
+            return c[n].astype(np.int64)
+
+        def two(x, y, f=np.float64):
+            return np.column_stack([c[x], c[y]]).astype(f)
+        return cls(tick=i("tick"), t_us=i("t_us"), state=i("state"), first_fault=i("first_fault"),
+                   faults=i("faults"), motion_flags=i("motion_flags"), pos_mm=two("pos_x", "pos_y"),
+                   vel_mm_s=two("vel_x", "vel_y"), target_mm_s=two("tgt_x", "tgt_y"),
+                   force_n=np.column_stack([c["fx"], c["fy"], c["fz"]]), force_age_us=i("force_age_us"),
+                   statusword=two("sw_x", "sw_y", np.int64), controlword=two("cw_x", "cw_y", np.int64),
+                   drive_state=two("ds_x", "ds_y", np.int64), homing_phase=two("hp_x", "hp_y", np.int64),
+                   tick_gap_us=i("tick_gap_us"), enable_pin=i("enable_pin"),
+                   true_pos_mm=two("true_x", "true_y"), true_vel_mm_s=two("true_vx", "true_vy"))
+
+    def tail(self, i: int) -> "Tel":
+        """The rows from ``i`` on."""
+        return Tel(**{k: v[i:] for k, v in self.as_dict().items()})
+
+    def as_dict(self) -> dict:
+        return {k: getattr(self, k) for k in self.__dataclass_fields__}
+
+    def first(self, mask: np.ndarray) -> Optional[int]:
+        """Index of the first True in ``mask`` (None if none)."""
+        idx = np.flatnonzero(mask)
+        return int(idx[0]) if len(idx) else None
+
+    def fault_tick(self, name: str) -> Optional[int]:
+        """Row where fault ``name``'s bit first appears."""
+        return self.first((self.faults & FAULT_BIT[name]) != 0)
+
+    def any_fault_tick(self) -> Optional[int]:
+        return self.first(self.faults != 0)
+
+    def stopped(self) -> np.ndarray:
+        """Rows that show the protective stop on every channel: state PROTECTIVE_STOP,
+        both targets 0, DRIVE_ENABLE low, both controlwords quick stop / disable voltage."""
+        cw_ok = np.isin(self.controlword, STOP_CONTROLWORDS).all(axis=1)
+        return ((self.state == STATE["protective_stop"]) & (self.target_mm_s == 0.0).all(axis=1)
+                & (self.enable_pin == 0) & cw_ok)
+
+
+class HilDevice(EmulatedDevice):
+    """EmulatedDevice that records the extended per-tick telemetry of :class:`Tel`
+    and the RPDO1 frames that completed on the CAN wire."""
+
+    def __init__(self, rig, controller=None, config=None):
+        self._rows: Optional[list] = None
+        self.wire_rpdo: list = []          # (t_us, node, controlword, target counts/s)
+        super().__init__(rig, controller, config)
+        rig.bus.add_monitor(self._on_wire)
+
+    # the base registers self._tick with rig.set_tick; this override adds a record
+    def _tick(self):
+        super()._tick()
+        if self._rows is not None:
+            self._rows.append(self._row())
+
+    def _row(self):
+        t = lib.gard_fw_telemetry(self.fw)
+        rig = self.rig
+        px, py = rig.position_mm()
+        vx, vy = rig.velocity_mm_s()
+        return (t.tick, t.time_us, t.state, t.first_fault, t.faults, t.motion_flags,
+                t.pos_mm[0], t.pos_mm[1], t.vel_mm_s[0], t.vel_mm_s[1],
+                t.target_mm_s[0], t.target_mm_s[1], t.force_n[0], t.force_n[1], t.force_n[2],
+                t.force_age_us, t.statusword[0], t.statusword[1], t.controlword[0], t.controlword[1],
+                t.drive_state[0], t.drive_state[1], t.homing_phase[0], t.homing_phase[1],
+                t.tick_gap_us, rig.gpio_read(PIN_DRIVE_ENABLE), px, py, vx, vy)
+
+    def _on_wire(self, t_us, can_id, data, sender):
+        if contract.COB_RPDO1 + 1 <= can_id <= contract.COB_RPDO1 + 2 and len(data) >= 6:
+            cw = int.from_bytes(data[0:2], "little")
+            tgt = int.from_bytes(data[2:6], "little", signed=True)
+            self.wire_rpdo.append((t_us, can_id - contract.COB_RPDO1, cw, tgt))
+
+    # -- recording ------------------------------------------------------------------
+    def start_recording(self) -> None:
+        self._rows = []
+
+    def stop_recording(self) -> Tel:
+        rows, self._rows = self._rows or [], None
+        return Tel.from_rows(rows)
+
+    def rec(self, seconds: float) -> Tel:
+        """Run ``seconds`` of emulated time, recording every tick."""
+        self.start_recording()
+        try:
+            self.run_for(seconds)
+        finally:
+            tel = self.stop_recording()
+        return tel
+
+    def rec_until(self, predicate: Callable, timeout_s: float, step_s: float = 0.005) -> Tel:
+        """Run until ``predicate(self)``, recording every tick (raises on timeout)."""
+        self.start_recording()
+        try:
+            self.run_until(predicate, timeout_s, step_s)
+        finally:
+            tel = self.stop_recording()
+        return tel
+
+    # -- small helpers ----------------------------------------------------------------
+    @property
+    def now_us(self) -> int:
+        return self.rig.now_us()
+
+    @property
+    def fault_names(self) -> list:
+        return self.faults[0]
+
+    def true_pos(self) -> np.ndarray:
+        return np.array(self.rig.position_mm())
+
+    def wire_rpdo_between(self, t0_us: int, t1_us: int) -> list:
+        return [w for w in self.wire_rpdo if t0_us <= w[0] < t1_us]
+
+
+def make_device(seed: int = 1, controller=None, config: Optional[dict] = None,
+                rig_config: Optional[RigConfig] = None, patient=None) -> HilDevice:
+    rc = rig_config or RigConfig(seed=seed)
+    rig = Rig(rc, patient=patient)
+    return HilDevice(rig, controller, config)
+
+
+def boot(dev: HilDevice) -> HilDevice:
+    dev.boot_and_home()
+    assert dev.state == "ready" and dev.homed, (dev.state, dev.faults)
+    # one more tick so the telemetry shows homed coordinates everywhere
+    dev.run_for(0.002)
+    return dev
+
+
+def settle(dev: HilDevice, seconds: float = 0.1) -> None:
+    dev.run_for(seconds)
+
+
+# -- checks shared by the tests ---------------------------------------------------------------
+HOMING_ZERO_TOL_MM = 0.005   # homed zero vs the emulator's true zero (switch scatter 2 um, 1 tick at 2 mm/s)
+LATENCIES: dict = {}         # fault test name -> (detection delay ms after injection, stop latency ticks)
+
+
+def assert_within_soft_limits(tel: Tel, what: str = "") -> None:
+    """The true end-effector position never beyond the firmware's soft limits."""
+    lo = tel.true_pos_mm.min(axis=0)
+    hi = tel.true_pos_mm.max(axis=0)
+    assert np.all(lo >= SOFT_MIN - HOMING_ZERO_TOL_MM) and np.all(hi <= SOFT_MAX + HOMING_ZERO_TOL_MM), (
+        f"{what}: end-effector went beyond the soft limits {SOFT_MIN}..{SOFT_MAX}: min {lo}, max {hi}")
+
+
+def assert_protective_stop(dev: HilDevice, tel: Tel, fault: str, t_inject_us: int,
+                           label: Optional[str] = None, max_detect_ms: Optional[float] = None,
+                           check_wire: bool = True) -> int:
+    """``fault`` latched after ``t_inject_us`` (nothing before), and the protective stop on every
+    channel (state, targets 0, DRIVE_ENABLE low, controlword quick stop / disable voltage, also on
+    the wire unless the test corrupts RPDOs itself) within 2 ticks of the tick that first shows the fault, latched to the end of ``tel``.
+    Returns the stop latency in ticks; records it in LATENCIES under ``label``."""
+    assert fault in dev.fault_names, f"{fault} not reported: faults {dev.faults}, state {dev.state}"
+    before = tel.t_us < t_inject_us
+    assert not np.any(tel.faults[before]), f"a fault before the injection: {dev.faults}"
+    k_named = tel.fault_tick(fault)
+    assert k_named is not None, f"{fault} latched but not in the recorded window"
+    k = tel.any_fault_tick()              # the stop is owed from the first fault of the incident
+    assert k > 0 and tel.state[k - 1] in (STATE["running"], STATE["ready"], STATE["homing"]), \
+        "the device was not operating when the fault came"
+    assert tel.enable_pin[k - 1] == 1, "DRIVE_ENABLE was already low before the fault"
+    stopped = tel.stopped()
+    ks = tel.first(stopped[k:])
+    assert ks is not None, (
+        f"no protective stop after {fault}: state {tel.state[k:k+3]}, targets {tel.target_mm_s[k:k+3]}, "
+        f"pin {tel.enable_pin[k:k+3]}, controlword {tel.controlword[k:k+3]}")
+    latency = ks
+    assert latency <= 2, f"protective stop {latency} ticks after detection (limit 2)"
+    assert stopped[k + ks:].all(), "the protective stop did not stay latched"
+    # what the drives were actually told: every RPDO1 that reached the wire after the stop tick
+    t_stop = tel.t_us[k + ks]
+    if check_wire:
+        late = [w for w in dev.wire_rpdo if w[0] > t_stop and w[0] <= tel.t_us[-1]]
+        bad = [w for w in late if w[2] not in STOP_CONTROLWORDS or w[3] != 0]
+        assert not bad, f"RPDO1 after the stop carried motion: {bad[:4]}"
+    assert_within_soft_limits(tel, fault)
+    detect_ms = (tel.t_us[k] - t_inject_us) / 1000.0
+    if max_detect_ms is not None:
+        assert detect_ms <= max_detect_ms, f"{fault} detected {detect_ms} ms after injection (> {max_detect_ms})"
+    LATENCIES[label or fault] = (detect_ms, latency, fault, dev.faults[1])
+    return latency
+
+
+def assert_standstill(tel: Tel, what: str = "", allow_coast_s: float = 0.0) -> None:
+    """Nothing moves: the true position is constant (after ``allow_coast_s`` of coasting)."""
+    start = int(round(allow_coast_s * 1000))
+    p = tel.true_pos_mm[start:]
+    assert len(p) > 100, "standstill window too short"
+    drift = np.abs(p - p[0]).max()
+    assert drift == 0.0, f"{what}: the end-effector moved {drift} mm while it must stand still"
+    assert np.all(tel.target_mm_s[start:] == 0.0), f"{what}: non-zero targets while stopped"
+
+
+def assert_stays_stopped(dev: HilDevice, seconds: float = 0.5, what: str = "") -> Tel:
+    """Protective stop held: state, relay, targets, and no motion, for ``seconds``."""
+    tel = dev.rec(seconds)
+    assert np.all(tel.state == STATE["protective_stop"]), f"{what}: left the protective stop: {sorted(set(tel.state))}"
+    assert np.all(tel.enable_pin == 0), f"{what}: DRIVE_ENABLE closed during the protective stop"
+    assert_standstill(tel, what)
+    return tel
+
+
+def assert_reset_refused(dev: HilDevice, what: str = "", pending_ok: bool = False) -> Tel:
+    """A reset while the cause persists is refused: ESTATE at once (or, for a drive fault, a pending
+    reset that the firmware refuses by itself), and the device stays in the protective stop
+    without moving and without a drive enabled."""
+    names = list(dev.fault_names)
+    r = dev.reset_fault()
+    if not pending_ok:
+        assert r == GARD_FW_ESTATE, f"{what}: reset_fault() returned {r} while the cause persists"
+    else:
+        assert r in (GARD_FW_ESTATE, GARD_FW_OK), r
+    tel = dev.rec(0.6)
+    assert np.all(tel.state == STATE["protective_stop"]), (
+        f"{what}: a reset while the cause persists left the protective stop "
+        f"(returned {r}; states {[STATES[s] for s in sorted(set(tel.state))]}, faults now {dev.faults})")
+    assert_standstill(tel, what)
+    assert not np.any((tel.drive_state == CIA402["operation_enabled"]) & (tel.enable_pin[:, None] == 1)), \
+        f"{what}: a drive was enabled with the relay closed while the cause persists"
+    assert tel.enable_pin[-1] == 0, f"{what}: relay left closed after the refused reset"
+    for n in names:
+        assert n in dev.fault_names, f"{what}: fault {n} cleared by a refused reset"
+    return tel
+
+
+def assert_reset_recovers(dev: HilDevice, rehome: bool, what: str = "", timeout_s: float = 3.0) -> list:
+    """The cause removed: reset_fault() is accepted and the device comes back (homing again when
+    the position reference was lost), then moves on command. Returns the states it went through."""
+    r = dev.reset_fault()
+    assert r == GARD_FW_OK, f"{what}: reset refused after the cause was removed (faults {dev.faults})"
+    dev.start_recording()
+    try:
+        dev.run_until(lambda d: d.state in ("ready", "homing"), timeout_s, 0.005)
+        dev.run_for(0.05)
+    finally:
+        tel = dev.stop_recording()
+    seen = [STATES[s] for s in dict.fromkeys(tel.state.tolist())]
+    if rehome:
+        assert dev.state == "homing" and not dev.homed, f"{what}: expected homing again, got {dev.state} {dev.faults}"
+        dev.home()
+        dev.run_until(lambda d: d.state in ("ready", "protective_stop"), 15.0)
+    assert dev.state == "ready" and dev.homed and not dev.fault_names, (
+        f"{what}: not back in READY after the reset: {dev.state}, {dev.faults} (went through {seen})")
+    # and it moves again on command
+    x, y = dev.telemetry.pos_mm[0], dev.telemetry.pos_mm[1]
+    gx = x + 10.0 if x < 300 else x - 10.0
+    dev.move_to(gx, y, speed_mm_s=50.0, timeout_s=2.0)
+    assert abs(dev.rig.position_mm()[0] - gx) < 0.05, "no motion after the reset"
+    dev.halt()
+    return seen
+
+
+def assert_redetected_after_reset(dev: HilDevice, fault: str, seconds: float = 1.5, what: str = "") -> Tel:
+    """For a cause the firmware cannot see at rest: the reset is accepted, but the fault is found
+    again before anything moves, and the device ends in the protective stop."""
+    r = dev.reset_fault()
+    assert r == GARD_FW_OK, r
+    tel = dev.rec(seconds)
+    assert dev.state == "protective_stop" and fault in dev.fault_names, (
+        f"{what}: {fault} not found again after the reset: {dev.state} {dev.faults}")
+    assert_standstill(tel, what)
+    assert not np.any((tel.drive_state == CIA402["operation_enabled"]) & (tel.enable_pin[:, None] == 1)
+                      & (np.abs(tel.target_mm_s) > 0)), f"{what}: motion commanded while the cause persists"
+    return tel
+
+
+def assert_clean_stop(dev: HilDevice, what: str = "") -> Tel:
+    """halt(): RUNNING -> READY, drives stay enabled, the velocity ramps down to 0, no fault."""
+    v0 = float(np.hypot(*dev.rig.velocity_mm_s()))
+    dev.halt()
+    tel = dev.rec(0.3)
+    assert np.all(tel.state == STATE["ready"]), f"{what}: not READY after halt: {sorted(set(tel.state))}"
+    assert not np.any(tel.faults), f"{what}: fault after halt: {dev.faults}"
+    assert np.all(tel.enable_pin == 1), f"{what}: DRIVE_ENABLE dropped on a normal stop"
+    assert np.all(tel.drive_state == CIA402["operation_enabled"]), f"{what}: drives left Operation Enabled"
+    assert np.all(tel.controlword == CW_ENABLE_OPERATION), f"{what}: controlword {np.unique(tel.controlword)}"
+    speed = np.hypot(*tel.true_vel_mm_s.T)
+    # ramp at the firmware's 1600 mm/s^2, plus the drive's lag
+    t_stop = v0 / 1600.0 + 0.02
+    n = int(np.ceil(t_stop * 1000))
+    assert np.all(speed[n:] < 1e-3), f"{what}: still moving {speed[n:].max()} mm/s {t_stop:.3f} s after halt"
+    assert np.all(tel.target_mm_s[n:] == 0.0)
+    assert np.all(np.diff(np.abs(tel.target_mm_s), axis=0) <= 1.6 + 1e-3), "targets did not ramp down"
+    return tel
