@@ -1,0 +1,42 @@
+#!/usr/bin/env bash
+# Boot test of the STM32F405 port (docs/firmware.md, "STM32F405 port"):
+# cross-build the device ELF and its QEMU smoke variant, run the smoke ELF on
+# qemu-system-arm -M netduinoplus2 twice, and check the size budget.
+#   1. deterministic: -icount shift=3,sleep=off (every instruction 8 ns,
+#      virtual time independent of the host), polling main loop: strict
+#      tick-timing checks;
+#   2. real time, the device's WFI main loop: the sleep/wake path.
+# Exits non-zero when the build, a smoke check or a budget fails.
+# GARD_TARGET_BUILD overrides the build directory (default build/stm32f405).
+set -euo pipefail
+cd "$(dirname "$0")/.."
+build=${GARD_TARGET_BUILD:-build/stm32f405}
+
+cmake -S . -B "$build" -DCMAKE_TOOLCHAIN_FILE=cmake/arm-none-eabi.cmake \
+  -DCMAKE_BUILD_TYPE=MinSizeRel >/dev/null
+cmake --build "$build" -j2 --target gard_stm32f405 gard_stm32f405_smoke
+
+elf="$build/firmware/gard_stm32f405_smoke.elf"
+smoke() {
+  timeout 300 qemu-system-arm -M netduinoplus2 -nographic -monitor none -serial none \
+    -semihosting-config enable=on,target=native "$@" -kernel "$elf"
+}
+
+echo "== QEMU netduinoplus2, -icount shift=3 (8 ns per instruction), polling main loop"
+smoke -icount shift=3,sleep=off | tee "$build/target-smoke.txt"
+echo "== QEMU netduinoplus2, real time, WFI main loop"
+smoke -append wfi | tee -a "$build/target-smoke.txt"
+
+echo "== size and stack (scripts/target_size.py)"
+python3 scripts/target_size.py --elf "$build/firmware/gard_stm32f405.elf" > "$build/target-size.json" \
+  && status=0 || status=$?
+python3 - "$build/target-size.json" <<'PY'
+import json, sys
+d = json.load(open(sys.argv[1]))
+s, b = d["stack"], d["budget"]
+print(f"flash {d['flash_bytes']} B, RAM {d['ram_bytes']} B SRAM + {d['ccm_bytes']} B CCM "
+      f"= {d['ram_total_bytes']} B (budgets {b['flash_bytes']} / {b['ram_bytes']}); "
+      f"tick stack {d['tick_stack_bytes']} B, whole-stack worst case {s['worst_case_bytes']} "
+      f"of {s['reserved_bytes']} B; {'OK' if d['ok'] else 'OVER BUDGET'}")
+PY
+exit "$status"
