@@ -11,6 +11,9 @@ set(GARD_FW_SOURCES
     src/homing.c
     src/safety.c
     src/motion.c
+    src/sdo_server.c
+    src/map_codec.c
+    src/device_od.c
     src/gard_fw.c)
 
 add_library(gard_fw STATIC ${GARD_FW_SOURCES})
@@ -31,7 +34,7 @@ if(GARD_BUILD_TESTS)
   target_link_libraries(gard_fw_fake PUBLIC gard_fw)
   target_compile_options(gard_fw_fake PRIVATE ${GARD_WARNINGS} ${GARD_FP_FLAGS})
 
-  foreach(t canopen cia402 ads1232 homing safety fw)
+  foreach(t canopen cia402 ads1232 homing safety fw sdo)
     add_executable(gard_fw_test_${t} tests/test_${t}.c)
     target_link_libraries(gard_fw_test_${t} PRIVATE gard_fw_fake)
     target_compile_options(gard_fw_test_${t} PRIVATE ${GARD_WARNINGS} ${GARD_FP_FLAGS})

@@ -165,8 +165,18 @@ class EmulatedDevice:
                 t.force_n[0], t.force_n[1], px, py)
 
     # -- commands (the host link will carry these) -------------------------------
-    def attach(self, controller: Controller) -> None:
-        check(lib.gard_fw_attach_core(self.fw, controller._c), "attach controller")
+    def attach(self, controller: Controller, upload_bytes: int = 64 * 1024) -> None:
+        """Attach the controller with its map, spring field and scratch (the
+        host link edits them in place) and a map-upload staging buffer."""
+        spring = controller.spring
+        if spring is not None:
+            field, scratch, nbytes = spring._c, spring._scratch, spring._scratch_bytes
+        else:
+            field, scratch, nbytes = ffi.NULL, ffi.NULL, 0
+        check(lib.gard_fw_attach_core(self.fw, controller._c, controller.map._c, field, scratch, nbytes),
+              "attach controller")
+        self._upload = ffi.new("uint8_t[]", max(1, int(upload_bytes)))
+        check(lib.gard_fw_set_upload_buffer(self.fw, self._upload, int(upload_bytes)), "upload buffer")
         self.controller = controller
 
     def home(self) -> None:

@@ -145,6 +145,7 @@ typedef struct gard_fw_cia402 {
     gard_fw_cia402_phase_t phase;
     uint64_t phase_us;         /* time the current phase began               */
     bool bootup_sent;
+    uint8_t own_state;       /* NMT state our heartbeat reports (host link); 0 = operational */
     uint64_t hb_next_us;
     /* configuration failure (phase FAILED) */
     gard_fw_status_t error;    /* ETIMEOUT (no answer) or EIO (abort, bad node) */

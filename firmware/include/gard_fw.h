@@ -35,6 +35,7 @@
 #include "gard_ads1232.h"
 #include "gard_cia402.h"
 #include "gard_debounce.h"
+#include "gard_device_od.h"
 #include "gard_fw_types.h"
 #include "gard_hal.h"
 #include "gard_homing.h"
@@ -159,6 +160,8 @@ typedef struct gard_fw {
     uint64_t reset_deadline_us;
     gard_fw_status_t last_reset;          /* result of the last reset request */
     uint32_t reset_refused;               /* persisting causes at refusal     */
+    /* host link: CANopen node 0x10 (gard_device_od.h) */
+    gard_fw_link_t link;
     /* telemetry */
     gard_fw_telemetry_t telemetry;
     gard_fw_telemetry_t *ring;
@@ -193,11 +196,26 @@ gard_fw_status_t gard_fw_jog(gard_fw_t *fw, float vx_mm_s, float vy_mm_s);
 
 /*
  * Attach the c_core mode controller (gard_ctrl.h) as the RUNNING motion
- * source; NULL detaches. The controller and the map, spring field and ring
- * cache it points at are the caller's and must outlive the attachment.
- * ESTATE while the controller is the running source.
+ * source, with mutable access to the memory it runs on: `map` and `field`
+ * must be the ones the controller points at (ctrl->map, ctrl->field; field
+ * may be NULL), `scratch` is the spring-field build scratch (at least
+ * gard_spring_scratch_bytes(field) bytes when a field is given). The host
+ * link edits the map and rebuilds / updates the field in place, and a map
+ * upload may re-initialise both with new geometry within the index and pool
+ * sizes they have now. ctrl NULL detaches (other arguments ignored). All of
+ * it is the caller's and must outlive the attachment. The host-visible
+ * parameters (0x2100) and clinician limits (0x2200) start from the
+ * controller's parameters. EINVAL: NULL fw, map/field not the controller's,
+ * scratch too small; ESTATE while the controller is the running source.
  */
-gard_fw_status_t gard_fw_attach_core(gard_fw_t *fw, gard_ctrl_t *ctrl);
+gard_fw_status_t gard_fw_attach_core(gard_fw_t *fw, gard_ctrl_t *ctrl, gard_map_t *map,
+                                     gard_spring_field_t *field, void *scratch,
+                                     size_t scratch_bytes);
+
+/* Staging buffer for map uploads over the host link (object 0x2311); its
+ * size bounds an upload (0x05040005 beyond). NULL / 0 turns uploads off.
+ * The buffer is the caller's. EINVAL: fw NULL, buf NULL with bytes != 0. */
+gard_fw_status_t gard_fw_set_upload_buffer(gard_fw_t *fw, void *buf, size_t bytes);
 
 /*
  * Run the attached controller in `mode` (gard_mode_t), entered at the

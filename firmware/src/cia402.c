@@ -538,7 +538,8 @@ int32_t gard_fw_cia402_process(gard_fw_cia402_t *m, uint64_t now_us,
         m->bootup_sent = true;
         m->hb_next_us = now_us + (uint64_t)m->cfg.own_heartbeat_ms * 1000u;
     } else if (now_us >= m->hb_next_us) {
-        (void)gard_co_heartbeat(&out[n++], m->cfg.own_node, GARD_CO_STATE_OPERATIONAL);
+        (void)gard_co_heartbeat(&out[n++], m->cfg.own_node,
+                                (m->own_state != 0u) ? m->own_state : GARD_CO_STATE_OPERATIONAL);
         m->hb_next_us += (uint64_t)m->cfg.own_heartbeat_ms * 1000u;
         if (m->hb_next_us <= now_us) { /* fell behind (long pause): re-phase */
             m->hb_next_us = now_us + (uint64_t)m->cfg.own_heartbeat_ms * 1000u;

@@ -100,6 +100,10 @@ gard_fw_status_t gard_fw_init(gard_fw_t *fw, const gard_hal_t *hal, const gard_f
     fw->state_us = now;
     fw->need_reconfigure = true;
     fw->last_reset = GARD_FW_OK;
+    if (gard_fw_link_init(fw) != GARD_FW_OK) {
+        memset(fw, 0, sizeof(*fw));
+        return GARD_FW_EINVAL;
+    }
     return GARD_FW_OK;
 }
 
@@ -169,6 +173,12 @@ static void receive(gard_fw_t *fw, uint64_t now_us)
         if (r < 0) {
             fw->rx_errors++;
             break;
+        }
+        if (gard_fw_link_on_frame(fw, &f, now_us, &reply, &reply_len) == 1) {
+            if (reply_len != 0u) {
+                send_frame(fw, &reply);
+            }
+            continue;
         }
         (void)gard_fw_cia402_on_frame(&fw->can, &f, now_us, &reply, &reply_len);
         if (reply_len != 0u) {
@@ -588,6 +598,10 @@ gard_fw_status_t gard_fw_tick(gard_fw_t *fw)
     for (k = 0; k < n; k++) {
         send_frame(fw, &frames[k]);
     }
+    n = gard_fw_link_tick(fw, now, frames, GARD_FW_CIA402_MAX_FRAMES);
+    for (k = 0; k < n; k++) {
+        send_frame(fw, &frames[k]);
+    }
     fw->tx_fail_ticks = fw->tx_failed_this_tick ? fw->tx_fail_ticks + 1u : 0u;
     set_drive_enable(fw, fw->drive_enable);
 
@@ -656,16 +670,7 @@ gard_fw_status_t gard_fw_jog(gard_fw_t *fw, float vx_mm_s, float vy_mm_s)
     return GARD_FW_OK;
 }
 
-gard_fw_status_t gard_fw_attach_core(gard_fw_t *fw, gard_ctrl_t *ctrl)
-{
-    if (fw == NULL || fw->hal == NULL) {
-        return GARD_FW_EINVAL;
-    }
-    if (fw->state == GARD_FW_STATE_RUNNING && fw->motion.source == GARD_FW_MOTION_CORE) {
-        return GARD_FW_ESTATE;
-    }
-    return gard_fw_motion_attach(&fw->motion, ctrl);
-}
+/* gard_fw_attach_core and gard_fw_set_upload_buffer: device_od.c */
 
 gard_fw_status_t gard_fw_run_mode(gard_fw_t *fw, uint32_t mode)
 {

@@ -49,7 +49,9 @@ gard_fw_status_t gard_fw_tick(gard_fw_t *fw);
 gard_fw_status_t gard_fw_poll(gard_fw_t *fw);
 gard_fw_status_t gard_fw_home(gard_fw_t *fw);
 gard_fw_status_t gard_fw_jog(gard_fw_t *fw, float vx_mm_s, float vy_mm_s);
-gard_fw_status_t gard_fw_attach_core(gard_fw_t *fw, gard_ctrl_t *ctrl);
+gard_fw_status_t gard_fw_attach_core(gard_fw_t *fw, gard_ctrl_t *ctrl, gard_map_t *map,
+                                     gard_spring_field_t *field, void *scratch, size_t scratch_bytes);
+gard_fw_status_t gard_fw_set_upload_buffer(gard_fw_t *fw, void *buf, size_t bytes);
 gard_fw_status_t gard_fw_run_mode(gard_fw_t *fw, uint32_t mode);
 gard_fw_status_t gard_fw_move_to(gard_fw_t *fw, float x_mm, float y_mm, float speed_mm_s);
 gard_fw_status_t gard_fw_halt(gard_fw_t *fw);

@@ -1,0 +1,111 @@
+/*
+ * gard_device_od.h - the host link: the firmware as CANopen node 0x10
+ * (docs/device-od.md, firmware/gard.eds). Object dictionary, SDO server,
+ * NMT slave, heartbeat producer, EMCY producer, TPDO1..4 and RPDO1..2.
+ *
+ * The link is part of gard_fw_t (fw->link) and is driven by the device:
+ * gard_fw_link_on_frame() from the CAN receive loop (SDO requests 0x610,
+ * NMT, RPDOs), gard_fw_link_tick() from the tick (boot-up, heartbeat, EMCY
+ * for newly latched faults, TPDOs, SDO timeout). SDO requests run the
+ * device commands (home, halt, modes, moves, map upload and edits) in the
+ * execution context of the tick / poll, so the controller never sees a
+ * half-applied change.
+ *
+ * Memory: in gard_fw_t (about 1.3 KB incl. a 64-point polyline buffer),
+ * plus the caller's map upload staging buffer (gard_fw_set_upload_buffer).
+ */
+#ifndef GARD_DEVICE_OD_H
+#define GARD_DEVICE_OD_H
+
+#include "gard/gard_ctrl.h"
+#include "gard_fw_types.h"
+#include "gard_hal.h"
+#include "gard_sdo_server.h"
+
+#ifdef __cplusplus
+extern "C" {
+#endif
+
+#define GARD_FW_LINK_NODE 0x10u
+#define GARD_FW_LINK_TPDOS 4u
+#define GARD_FW_LINK_HISTORY 8u
+#define GARD_FW_LINK_POLY_MAX 64u
+#define GARD_FW_LINK_SDO_TIMEOUT_US 1000000u
+#define GARD_FW_LINK_HEARTBEAT_MS 100u
+#define GARD_FW_LINK_EVENT_MS 10u
+#define GARD_FW_LINK_MAX_EMCY_PER_TICK 4u
+
+typedef struct gard_fw_link {
+    uint8_t node;
+    uint8_t nmt;                 /* GARD_CO_STATE_* */
+    gard_sdo_server_t sdo;
+    uint16_t event_ms[GARD_FW_LINK_TPDOS];
+    uint64_t tpdo_next_us[GARD_FW_LINK_TPDOS];
+    uint32_t announced;          /* latched faults already sent as EMCY */
+    uint32_t history[GARD_FW_LINK_HISTORY];
+    uint8_t history_n;
+    /* the controller and its memory (gard_fw_attach_core) */
+    gard_ctrl_t *ctrl;
+    gard_map_t *map;
+    gard_spring_field_t *field;
+    void *scratch;
+    size_t scratch_bytes;
+    size_t map_index_cap, field_index_cap;
+    gard_ctrl_params_t params;   /* the parameters the host sees and sets */
+    /* clinician limits */
+    float max_speed, max_force, ws_min[2], ws_max[2];
+    /* move_to */
+    float move[3];
+    /* map upload */
+    uint8_t *upload;
+    uint32_t upload_cap, upload_len;
+    bool upload_open, upload_committed;
+    uint16_t up_w, up_h;
+    float up_res, up_origin[2];
+    uint32_t up_crc;
+    uint32_t map_crc, map_gen;
+    /* map edit */
+    uint8_t edit_shape, edit_value;
+    float edit_p[4];
+    float poly[2u * GARD_FW_LINK_POLY_MAX];
+    uint32_t poly_bytes;
+    /* RPDO inputs */
+    float vlp[2], game[2];
+    uint32_t rpdo_rejected;
+    int32_t last_cmd;
+    uint32_t frames_in, frames_out;
+} gard_fw_link_t;
+
+struct gard_fw;
+
+/* Reset the link to its boot values (pre-operational, boot-up pending).
+ * Called by gard_fw_init. EINVAL on NULL. */
+gard_fw_status_t gard_fw_link_init(struct gard_fw *fw);
+
+/* Offer one received frame. 1: consumed by the link (then *resp_n is 0 or 1
+ * and *resp the frame to send), 0: not for the link, EINVAL on NULL. */
+int32_t gard_fw_link_on_frame(struct gard_fw *fw, const gard_hal_can_frame_t *f, uint64_t now_us,
+                              gard_hal_can_frame_t *resp, uint8_t *resp_n);
+
+/* Produce this tick's frames into out[cap] (boot-up, EMCY, heartbeat,
+ * TPDOs, SDO timeout abort). Returns the count (<= cap), EINVAL on NULL. */
+int32_t gard_fw_link_tick(struct gard_fw *fw, uint64_t now_us, gard_hal_can_frame_t *out,
+                          uint32_t cap);
+
+/* The object dictionary callbacks the SDO server uses (ctx = gard_fw_t *);
+ * exposed for tests and the fuzzer. Return 0 or an SDO abort code. */
+uint32_t gard_fw_od_info(void *ctx, uint16_t index, uint8_t sub, gard_sdo_info_t *out);
+uint32_t gard_fw_od_read(void *ctx, uint16_t index, uint8_t sub, uint32_t offset, uint8_t *buf,
+                         uint32_t cap, uint32_t *len, uint32_t *total);
+uint32_t gard_fw_od_write(void *ctx, uint16_t index, uint8_t sub, uint32_t offset,
+                          const uint8_t *data, uint32_t len, uint32_t total, bool last);
+
+/* EMCY error code and 0x1001 bits of a fault (docs/device-od.md). */
+uint16_t gard_fw_link_emcy_code(uint32_t fault);
+uint8_t gard_fw_link_error_register(uint32_t latched_mask);
+
+#ifdef __cplusplus
+}
+#endif
+
+#endif /* GARD_DEVICE_OD_H */

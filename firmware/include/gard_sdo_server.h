@@ -1,0 +1,111 @@
+/*
+ * gard_sdo_server.h - a CiA 301 SDO server: expedited and segmented
+ * download (write) and upload (read), over an object dictionary given as
+ * three callbacks. Block transfer is not implemented (abort 0x05040001).
+ *
+ * Frame in, frame out: gard_sdo_server_on_frame() takes one request
+ * (id 0x600 + node) and fills the one response (id 0x580 + node); the
+ * server never calls the HAL. A segmented transfer that sees no request for
+ * timeout_us is aborted by gard_sdo_server_poll() (0x05040000).
+ *
+ * Writes of fixed-size objects (<= 4 bytes) are applied in one write call
+ * when the whole value is there; a DOMAIN is streamed: write(offset 0,
+ * len 0, total, last false) opens it (the object may refuse, e.g. too big),
+ * then every segment comes as write(offset, data, len, total, last). Reads
+ * come as read(offset, cap): the object answers the bytes from offset and
+ * its total size. Callbacks return 0 or an SDO abort code.
+ *
+ * Memory: caller-owned struct, no pointers kept except the od callbacks'
+ * ctx passed at init. O(1) per frame (plus the callbacks).
+ */
+#ifndef GARD_SDO_SERVER_H
+#define GARD_SDO_SERVER_H
+
+#include "gard_fw_types.h"
+#include "gard_hal.h"
+
+#ifdef __cplusplus
+extern "C" {
+#endif
+
+/* Abort codes (CiA 301 §7.2.4.3.17). */
+#define GARD_SDO_ABORT_TOGGLE 0x05030000u
+#define GARD_SDO_ABORT_TIMEOUT 0x05040000u
+#define GARD_SDO_ABORT_COMMAND 0x05040001u
+#define GARD_SDO_ABORT_CRC 0x05040004u
+#define GARD_SDO_ABORT_NO_MEMORY 0x05040005u
+#define GARD_SDO_ABORT_WRITE_ONLY 0x06010001u
+#define GARD_SDO_ABORT_READ_ONLY 0x06010002u
+#define GARD_SDO_ABORT_NO_OBJECT 0x06020000u
+#define GARD_SDO_ABORT_LENGTH 0x06070010u
+#define GARD_SDO_ABORT_NO_SUB 0x06090011u
+#define GARD_SDO_ABORT_VALUE 0x06090030u
+#define GARD_SDO_ABORT_TOO_HIGH 0x06090031u
+#define GARD_SDO_ABORT_TOO_LOW 0x06090032u
+#define GARD_SDO_ABORT_GENERAL 0x08000000u
+#define GARD_SDO_ABORT_STORE 0x08000020u
+#define GARD_SDO_ABORT_STATE 0x08000022u
+#define GARD_SDO_ABORT_NO_DATA 0x08000024u
+
+typedef struct gard_sdo_info {
+    uint32_t size;    /* bytes of a fixed-size object; 0 = variable (DOMAIN, string) */
+    uint8_t readable; /* 1 if it may be read  */
+    uint8_t writable; /* 1 if it may be written */
+} gard_sdo_info_t;
+
+typedef struct gard_sdo_od {
+    void *ctx;
+    uint32_t (*info)(void *ctx, uint16_t index, uint8_t sub, gard_sdo_info_t *out);
+    uint32_t (*read)(void *ctx, uint16_t index, uint8_t sub, uint32_t offset, uint8_t *buf,
+                     uint32_t cap, uint32_t *len, uint32_t *total);
+    uint32_t (*write)(void *ctx, uint16_t index, uint8_t sub, uint32_t offset,
+                      const uint8_t *data, uint32_t len, uint32_t total, bool last);
+} gard_sdo_od_t;
+
+typedef enum gard_sdo_server_state {
+    GARD_SDO_SERVER_IDLE = 0,
+    GARD_SDO_SERVER_DOWNLOAD, /* segmented download in progress */
+    GARD_SDO_SERVER_UPLOAD    /* segmented upload in progress   */
+} gard_sdo_server_state_t;
+
+typedef struct gard_sdo_server {
+    uint8_t node;
+    uint32_t timeout_us;
+    gard_sdo_od_t od;
+    gard_sdo_server_state_t state;
+    uint16_t index;
+    uint8_t sub;
+    uint8_t toggle;     /* expected toggle bit of the next segment (0/1) */
+    bool domain;        /* streamed object                               */
+    uint32_t total;     /* indicated / object size                       */
+    uint32_t offset;    /* bytes transferred so far                      */
+    uint8_t value[4];   /* fixed-size download being assembled           */
+    uint64_t last_us;
+    uint32_t aborts;    /* aborts sent (diagnostics)                     */
+    uint32_t last_abort;
+} gard_sdo_server_t;
+
+/* EINVAL: NULL, node invalid (1..127), timeout 0, missing callback. */
+gard_fw_status_t gard_sdo_server_init(gard_sdo_server_t *s, uint8_t node, uint32_t timeout_us,
+                                      const gard_sdo_od_t *od);
+
+/* Offer a frame: returns 1 if it was an SDO request for this node (id
+ * 0x600 + node) and *resp holds the response to send, 0 if it was not for
+ * this server (resp untouched), EINVAL on NULL. A request with dlc < 8 is
+ * answered with abort 0x05040001. */
+int32_t gard_sdo_server_on_frame(gard_sdo_server_t *s, const gard_hal_can_frame_t *req,
+                                 uint64_t now_us, gard_hal_can_frame_t *resp);
+
+/* Time out a stalled segmented transfer: 1 and *resp = abort frame, else 0. */
+int32_t gard_sdo_server_poll(gard_sdo_server_t *s, uint64_t now_us, gard_hal_can_frame_t *resp);
+
+/* Abort frame {0x80, index, sub, code} from this server. EINVAL on NULL. */
+gard_fw_status_t gard_sdo_server_abort_frame(const gard_sdo_server_t *s, uint16_t index,
+                                             uint8_t sub, uint32_t code,
+                                             gard_hal_can_frame_t *resp);
+
+#ifdef __cplusplus
+}
+#endif
+
+#endif /* GARD_SDO_SERVER_H */

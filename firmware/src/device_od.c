@@ -1,0 +1,1210 @@
+/* device_od.c - the host link's object dictionary and services (gard_device_od.h). */
+#include "gard_device_od.h"
+
+#include <string.h>
+
+#include "gard_canopen.h"
+#include "gard_fw.h"
+#include "gard_map_codec.h"
+
+enum { GARD_OD_U8 = 1, GARD_OD_U16, GARD_OD_U32, GARD_OD_I32, GARD_OD_R32, GARD_OD_VSTR,
+       GARD_OD_DOMAIN };
+enum { GARD_OD_RO = 1, GARD_OD_RW, GARD_OD_WO };
+
+typedef struct gard_od_entry {
+    uint16_t index;
+    uint8_t sub;
+    uint8_t type;
+    uint8_t access;
+} gard_od_entry_t;
+
+#include "device_od_table.h"
+
+#define OD_N (sizeof(gard_od_table) / sizeof(gard_od_table[0]))
+#define BIT(f) GARD_FW_FAULT_BIT(f)
+#define A_OK 0u
+
+static const char k_name[] = "GARD controller";
+static const char k_hw[] = "emulated";
+static const char k_sw[] = "gard-fw 0.1";
+
+static const uint32_t k_tpdo_cob[GARD_FW_LINK_TPDOS] = {0x190u, 0x290u, 0x390u, 0x490u};
+static const uint32_t k_tpdo_map[GARD_FW_LINK_TPDOS][5] = {
+    {0x25000120u, 0x25000220u, 0u, 0u, 0u},
+    {0x25010120u, 0x25010220u, 0u, 0u, 0u},
+    {0x25020120u, 0x25020220u, 0u, 0u, 0u},
+    {0x20000108u, 0x20000408u, 0x20000208u, 0x25030008u, 0x20000320u}};
+static const uint8_t k_tpdo_n[GARD_FW_LINK_TPDOS] = {2u, 2u, 2u, 5u};
+static const uint32_t k_rpdo_map[2][2] = {{0x24000120u, 0x24000220u}, {0x24010120u, 0x24010220u}};
+
+/* ---- helpers ---------------------------------------------------------- */
+
+static gard_fw_t *fw_of(void *ctx)
+{
+    return (gard_fw_t *)ctx;
+}
+
+static float minf(float a, float b)
+{
+    return a < b ? a : b;
+}
+
+static float maxf(float a, float b)
+{
+    return a > b ? a : b;
+}
+
+static float dev_speed(const gard_fw_t *fw)
+{
+    return minf(fw->cfg.safety.speed_limit_mm_s[0], fw->cfg.safety.speed_limit_mm_s[1]);
+}
+
+static float dev_force(const gard_fw_t *fw)
+{
+    return minf(fw->cfg.safety.force_limit_n[0], fw->cfg.safety.force_limit_n[1]);
+}
+
+static const gard_od_entry_t *find(uint16_t index, uint8_t sub, uint32_t *code)
+{
+    size_t i;
+    bool have_index = false;
+    for (i = 0u; i < OD_N; i++) {
+        if (gard_od_table[i].index == index) {
+            have_index = true;
+            if (gard_od_table[i].sub == sub) {
+                *code = A_OK;
+                return &gard_od_table[i];
+            }
+        }
+    }
+    *code = have_index ? GARD_SDO_ABORT_NO_SUB : GARD_SDO_ABORT_NO_OBJECT;
+    return NULL;
+}
+
+static uint32_t type_size(uint8_t t)
+{
+    switch (t) {
+    case GARD_OD_U8:
+        return 1u;
+    case GARD_OD_U16:
+        return 2u;
+    case GARD_OD_U32:
+    case GARD_OD_I32:
+    case GARD_OD_R32:
+        return 4u;
+    default:
+        return 0u;
+    }
+}
+
+static bool configuration_state(const gard_fw_t *fw)
+{
+    return fw->state != GARD_FW_STATE_RUNNING;
+}
+
+static uint32_t highest_sub(uint16_t index)
+{
+    size_t i;
+    uint32_t top = 0u;
+    for (i = 0u; i < OD_N; i++) {
+        if (gard_od_table[i].index == index && gard_od_table[i].sub > top) {
+            top = gard_od_table[i].sub;
+        }
+    }
+    return top;
+}
+
+static uint8_t status_flags(const gard_fw_t *fw)
+{
+    uint32_t m = fw->motion_flags;
+    uint32_t core = m >> GARD_FW_MOTION_CORE_FLAG_SHIFT;
+    uint8_t f = 0u;
+    f = (uint8_t)(f | (gard_fw_homed(fw) ? 1u : 0u));
+    f = (uint8_t)(f | (((m & GARD_FW_MOTION_FLAG_ARRIVED) != 0u) ? 2u : 0u));
+    f = (uint8_t)(f | (((core & (uint32_t)GARD_FLAG_IN_ZONE) != 0u) ? 4u : 0u));
+    f = (uint8_t)(f | (((core & ((uint32_t)GARD_FLAG_BLOCKED | (uint32_t)GARD_FLAG_OUTSIDE)) != 0u)
+                           ? 8u
+                           : 0u));
+    f = (uint8_t)(f | ((fw->link.upload_len != 0u && !fw->link.upload_committed) ? 16u : 0u));
+    return f;
+}
+
+static uint8_t current_mode(const gard_fw_t *fw)
+{
+    if (fw->state == GARD_FW_STATE_RUNNING && fw->motion.source == GARD_FW_MOTION_CORE &&
+        fw->link.ctrl != NULL) {
+        return (uint8_t)fw->link.ctrl->mode;
+    }
+    return 0u;
+}
+
+uint16_t gard_fw_link_emcy_code(uint32_t fault)
+{
+    static const uint16_t codes[GARD_FW_FAULT_COUNT] = {
+        0x0000u, 0x8612u, 0x8400u, 0x8401u, 0x8611u, 0xFF01u, 0x7301u, 0x7302u,
+        0x7300u, 0x5400u, 0x8130u, 0x6320u, 0x8110u, 0x8140u, 0xFF02u, 0xFF03u,
+        0x6101u, 0x6102u, 0x8100u, 0x6100u, 0x9000u};
+    return (fault < (uint32_t)GARD_FW_FAULT_COUNT) ? codes[fault] : 0x1000u;
+}
+
+uint8_t gard_fw_link_error_register(uint32_t latched)
+{
+    const uint32_t comm = BIT(GARD_FW_FAULT_DRIVE_COMM) | BIT(GARD_FW_FAULT_CAN_TX) |
+                          BIT(GARD_FW_FAULT_CAN_BUS_OFF) | BIT(GARD_FW_FAULT_HOST_LINK);
+    uint8_t r = 0u;
+    if (latched != 0u) {
+        r = 0x01u;
+    }
+    if ((latched & comm) != 0u) {
+        r = (uint8_t)(r | 0x10u);
+    }
+    if ((latched & ~comm) != 0u) {
+        r = (uint8_t)(r | 0x80u);
+    }
+    return r;
+}
+
+/* ---- init / attach ------------------------------------------------------ */
+
+static void comm_defaults(gard_fw_link_t *l)
+{
+    uint32_t k;
+    l->nmt = GARD_CO_STATE_OPERATIONAL; /* self-starting: the firmware is the bus master */
+    for (k = 0u; k < GARD_FW_LINK_TPDOS; k++) {
+        l->event_ms[k] = GARD_FW_LINK_EVENT_MS;
+        l->tpdo_next_us[k] = 0u;
+    }
+}
+
+static const gard_sdo_od_t k_od_cb = {NULL, gard_fw_od_info, gard_fw_od_read, gard_fw_od_write};
+
+gard_fw_status_t gard_fw_link_init(gard_fw_t *fw)
+{
+    gard_fw_link_t *l;
+    gard_sdo_od_t od = k_od_cb;
+    uint8_t i;
+    if (fw == NULL) {
+        return GARD_FW_EINVAL;
+    }
+    l = &fw->link;
+    memset(l, 0, sizeof(*l));
+    l->node = gard_co_node_valid(fw->cfg.can.own_node) ? fw->cfg.can.own_node : GARD_FW_LINK_NODE;
+    comm_defaults(l);
+    fw->can.own_state = l->nmt;
+    od.ctx = fw;
+    if (gard_sdo_server_init(&l->sdo, l->node, GARD_FW_LINK_SDO_TIMEOUT_US, &od) != GARD_FW_OK) {
+        return GARD_FW_EINVAL;
+    }
+    gard_ctrl_default_params(&l->params);
+    l->max_speed = dev_speed(fw);
+    l->max_force = dev_force(fw);
+    for (i = 0u; i < GARD_FW_AXES; i++) {
+        l->ws_min[i] = fw->cfg.safety.soft_min_mm[i];
+        l->ws_max[i] = fw->cfg.safety.soft_max_mm[i];
+    }
+    l->move[2] = 20.0f;
+    l->up_res = 0.25f;
+    l->edit_shape = 1u;
+    l->edit_value = 1u;
+    return GARD_FW_OK;
+}
+
+gard_fw_status_t gard_fw_attach_core(gard_fw_t *fw, gard_ctrl_t *ctrl, gard_map_t *map,
+                                     gard_spring_field_t *field, void *scratch,
+                                     size_t scratch_bytes)
+{
+    gard_fw_link_t *l;
+    gard_fw_status_t st;
+    uint8_t i;
+    if (fw == NULL || fw->hal == NULL || (scratch == NULL && scratch_bytes != 0u)) {
+        return GARD_FW_EINVAL;
+    }
+    if (ctrl != NULL && (map == NULL || ctrl->map != map || ctrl->field != field ||
+                         (field != NULL && scratch_bytes < gard_spring_scratch_bytes(field)))) {
+        return GARD_FW_EINVAL;
+    }
+    if (fw->state == GARD_FW_STATE_RUNNING && fw->motion.source == GARD_FW_MOTION_CORE) {
+        return GARD_FW_ESTATE;
+    }
+    st = gard_fw_motion_attach(&fw->motion, ctrl);
+    if (st != GARD_FW_OK) {
+        return st;
+    }
+    l = &fw->link;
+    l->ctrl = ctrl;
+    l->map = (ctrl != NULL) ? map : NULL;
+    l->field = (ctrl != NULL) ? field : NULL;
+    l->scratch = (ctrl != NULL) ? scratch : NULL;
+    l->scratch_bytes = (ctrl != NULL) ? scratch_bytes : 0u;
+    l->map_index_cap = (l->map != NULL) ? (size_t)map->grid.tiles_x * map->grid.tiles_y : 0u;
+    l->field_index_cap =
+        (l->field != NULL) ? (size_t)field->grid.tiles_x * field->grid.tiles_y : 0u;
+    if (ctrl != NULL) {
+        l->params = ctrl->params;
+        l->max_speed = minf(ctrl->params.v_max_mm_s, dev_speed(fw));
+        for (i = 0u; i < GARD_FW_AXES; i++) {
+            l->ws_min[i] = maxf(ctrl->params.workspace_min_mm[i], fw->cfg.safety.soft_min_mm[i]);
+            l->ws_max[i] = minf(ctrl->params.workspace_max_mm[i], fw->cfg.safety.soft_max_mm[i]);
+        }
+        l->up_w = map->grid.width;
+        l->up_h = map->grid.height;
+        l->up_res = map->res_mm;
+        l->up_origin[0] = map->origin_mm[0];
+        l->up_origin[1] = map->origin_mm[1];
+    }
+    return GARD_FW_OK;
+}
+
+gard_fw_status_t gard_fw_set_upload_buffer(gard_fw_t *fw, void *buf, size_t bytes)
+{
+    if (fw == NULL || (buf == NULL && bytes != 0u) || bytes > (size_t)UINT32_MAX) {
+        return GARD_FW_EINVAL;
+    }
+    fw->link.upload = (uint8_t *)buf;
+    fw->link.upload_cap = (buf == NULL) ? 0u : (uint32_t)bytes;
+    fw->link.upload_len = 0u;
+    fw->link.upload_open = false;
+    return GARD_FW_OK;
+}
+
+/* ---- read --------------------------------------------------------------- */
+
+uint32_t gard_fw_od_info(void *ctx, uint16_t index, uint8_t sub, gard_sdo_info_t *out)
+{
+    uint32_t code;
+    const gard_od_entry_t *e;
+    if (ctx == NULL || out == NULL) {
+        return GARD_SDO_ABORT_GENERAL;
+    }
+    e = find(index, sub, &code);
+    if (e == NULL) {
+        return code;
+    }
+    out->size = type_size(e->type);
+    out->readable = (e->access != GARD_OD_WO) ? 1u : 0u;
+    out->writable = (e->access != GARD_OD_RO) ? 1u : 0u;
+    return A_OK;
+}
+
+static void put_f(uint8_t *b, float f)
+{
+    uint32_t u;
+    memcpy(&u, &f, sizeof(u));
+    gard_co_put_u32(b, u);
+}
+
+static float get_f(const uint8_t *b)
+{
+    uint32_t u = gard_co_get_u32(b);
+    float f;
+    memcpy(&f, &u, sizeof(f));
+    return f;
+}
+
+static float param_value(const gard_fw_t *fw, uint8_t sub)
+{
+    const gard_ctrl_params_t *p = &fw->link.params;
+    switch (sub) {
+    case 1u: return p->path_speed_mm_s;
+    case 2u: return p->path_dir[0];
+    case 3u: return p->path_dir[1];
+    case 5u: return p->admittance.mass_kg;
+    case 6u: return p->admittance.damping_n_s_per_m;
+    case 7u: return p->admittance.friction_mu;
+    case 8u: return p->impedance.k_n_per_mm;
+    case 9u: return p->impedance.c_n_s_per_mm;
+    case 10u: return p->ievc.lookahead_s;
+    case 11u: return p->guide_k_n_per_mm;
+    case 12u: return p->guide_c_n_s_per_mm;
+    case 13u: return p->guide_lead_mm;
+    case 14u: return fw->link.field != NULL ? fw->link.field->zone_mm : 0.0f;
+    case 16u: return p->ievc.recovery_speed_mm_s;
+    default: return 0.0f;
+    }
+}
+
+/* Fixed-size value of an object into v[4] (little-endian). */
+static uint32_t read_value(const gard_fw_t *fw, uint16_t index, uint8_t sub, uint8_t *v)
+{
+    const gard_fw_link_t *l = &fw->link;
+    memset(v, 0, 4u);
+    switch (index) {
+    case 0x1000u: return A_OK;
+    case 0x1001u: v[0] = gard_fw_link_error_register(fw->safety.latched); return A_OK;
+    case 0x1003u:
+        if (sub == 0u) {
+            v[0] = l->history_n;
+            return A_OK;
+        }
+        if (sub > l->history_n) {
+            return GARD_SDO_ABORT_NO_DATA;
+        }
+        gard_co_put_u32(v, l->history[sub - 1u]);
+        return A_OK;
+    case 0x1014u: gard_co_put_u32(v, GARD_CO_COB_EMCY + l->node); return A_OK;
+    case 0x1017u: gard_co_put_u16(v, fw->can.cfg.own_heartbeat_ms); return A_OK;
+    case 0x1018u: {
+        static const uint32_t id[5] = {4u, 0u, 0x47415244u, 0x00010000u, 1u};
+        if (sub == 0u) { v[0] = 4u; } else { gard_co_put_u32(v, id[sub]); }
+        return A_OK;
+    }
+    case 0x1200u:
+        if (sub == 0u) { v[0] = 2u; }
+        else { gard_co_put_u32(v, (sub == 1u ? GARD_CO_COB_SDO_RX : GARD_CO_COB_SDO_TX) + l->node); }
+        return A_OK;
+    case 0x1400u:
+    case 0x1401u:
+        if (sub == 0u) { v[0] = 2u; }
+        else if (sub == 1u) { gard_co_put_u32(v, (index == 0x1400u ? 0x200u : 0x300u) + l->node); }
+        else { v[0] = 0xFFu; }
+        return A_OK;
+    case 0x1600u:
+    case 0x1601u:
+        if (sub == 0u) { v[0] = 2u; } else { gard_co_put_u32(v, k_rpdo_map[index - 0x1600u][sub - 1u]); }
+        return A_OK;
+    case 0x1800u: case 0x1801u: case 0x1802u: case 0x1803u: {
+        uint32_t k = (uint32_t)index - 0x1800u;
+        if (sub == 0u) { v[0] = 5u; }
+        else if (sub == 1u) { gard_co_put_u32(v, k_tpdo_cob[k]); }
+        else if (sub == 2u) { v[0] = 0xFEu; }
+        else if (sub == 5u) { gard_co_put_u16(v, l->event_ms[k]); }
+        return A_OK;
+    }
+    case 0x1A00u: case 0x1A01u: case 0x1A02u: case 0x1A03u: {
+        uint32_t k = (uint32_t)index - 0x1A00u;
+        if (sub == 0u) { v[0] = k_tpdo_n[k]; } else { gard_co_put_u32(v, k_tpdo_map[k][sub - 1u]); }
+        return A_OK;
+    }
+    case 0x2000u:
+        switch (sub) {
+        case 1u: v[0] = (uint8_t)fw->state; break;
+        case 2u: v[0] = (uint8_t)fw->safety.first; break;
+        case 3u: gard_co_put_u32(v, fw->safety.latched); break;
+        case 4u: v[0] = current_mode(fw); break;
+        case 5u: v[0] = gard_fw_homed(fw) ? 1u : 0u; break;
+        case 6u: gard_co_put_u32(v, fw->motion_flags); break;
+        case 7u: gard_co_put_u32(v, (uint32_t)l->last_cmd); break;
+        default: v[0] = (uint8_t)highest_sub(index); break;
+        }
+        return A_OK;
+    case 0x2011u: v[0] = current_mode(fw); return A_OK;
+    case 0x2012u:
+        if (sub == 0u) { v[0] = 4u; } else { put_f(v, l->move[sub - 1u]); }
+        return A_OK;
+    case 0x2100u:
+        if (sub == 0u) { v[0] = (uint8_t)highest_sub(index); }
+        else if (sub == 4u) { v[0] = (uint8_t)(l->params.path_centerline != 0u ? 1u : 0u); }
+        else if (sub == 15u) { v[0] = (uint8_t)(l->field != NULL ? l->field->method : 0u); }
+        else { put_f(v, param_value(fw, sub)); }
+        return A_OK;
+    case 0x2200u:
+    case 0x2201u: {
+        float lim[6];
+        if (index == 0x2200u) {
+            lim[0] = l->max_speed; lim[1] = l->max_force;
+            lim[2] = l->ws_min[0]; lim[3] = l->ws_min[1]; lim[4] = l->ws_max[0]; lim[5] = l->ws_max[1];
+        } else {
+            lim[0] = dev_speed(fw); lim[1] = dev_force(fw);
+            lim[2] = fw->cfg.safety.soft_min_mm[0]; lim[3] = fw->cfg.safety.soft_min_mm[1];
+            lim[4] = fw->cfg.safety.soft_max_mm[0]; lim[5] = fw->cfg.safety.soft_max_mm[1];
+        }
+        if (sub == 0u) { v[0] = 6u; } else { put_f(v, lim[sub - 1u]); }
+        return A_OK;
+    }
+    case 0x2300u: {
+        const gard_map_t *m = l->map;
+        if (sub == 0u) { v[0] = 9u; return A_OK; }
+        if (m == NULL) { return (sub == 6u || sub == 7u) ? (gard_co_put_u32(v, sub == 6u ? l->map_crc : l->map_gen), A_OK) : A_OK; }
+        switch (sub) {
+        case 1u: gard_co_put_u16(v, m->grid.width); break;
+        case 2u: gard_co_put_u16(v, m->grid.height); break;
+        case 3u: put_f(v, m->res_mm); break;
+        case 4u: put_f(v, m->origin_mm[0]); break;
+        case 5u: put_f(v, m->origin_mm[1]); break;
+        case 6u: gard_co_put_u32(v, l->map_crc); break;
+        case 7u: gard_co_put_u32(v, l->map_gen); break;
+        case 8u: gard_co_put_u16(v, m->grid.used); break;
+        default: gard_co_put_u16(v, m->grid.slots); break;
+        }
+        return A_OK;
+    }
+    case 0x2310u:
+        switch (sub) {
+        case 0u: v[0] = 9u; break;
+        case 1u: gard_co_put_u16(v, l->up_w); break;
+        case 2u: gard_co_put_u16(v, l->up_h); break;
+        case 3u: put_f(v, l->up_res); break;
+        case 4u: put_f(v, l->up_origin[0]); break;
+        case 5u: put_f(v, l->up_origin[1]); break;
+        case 6u: gard_co_put_u32(v, l->up_crc); break;
+        case 8u: gard_co_put_u32(v, l->upload_len); break;
+        default: gard_co_put_u32(v, l->upload_cap); break;
+        }
+        return A_OK;
+    case 0x2320u:
+        if (sub == 0u) { v[0] = 7u; }
+        else if (sub == 1u) { v[0] = l->edit_shape; }
+        else if (sub == 2u) { v[0] = l->edit_value; }
+        else { put_f(v, l->edit_p[sub - 3u]); }
+        return A_OK;
+    case 0x2400u:
+    case 0x2401u:
+        if (sub == 0u) { v[0] = 2u; } else { put_f(v, (index == 0x2400u ? l->vlp : l->game)[sub - 1u]); }
+        return A_OK;
+    case 0x2402u:
+        if (sub == 0u) { v[0] = 1u; } else { gard_co_put_u32(v, l->rpdo_rejected); }
+        return A_OK;
+    case 0x2500u:
+    case 0x2501u:
+    case 0x2502u:
+        if (sub == 0u) { v[0] = (uint8_t)highest_sub(index); }
+        else if (index == 0x2500u) { put_f(v, fw->pos_mm[sub - 1u]); }
+        else if (index == 0x2501u) { put_f(v, fw->vel_mm_s[sub - 1u]); }
+        else { put_f(v, fw->force_n[sub - 1u]); }
+        return A_OK;
+    case 0x2503u: v[0] = status_flags(fw); return A_OK;
+    default:
+        return GARD_SDO_ABORT_NO_OBJECT;
+    }
+}
+
+uint32_t gard_fw_od_read(void *ctx, uint16_t index, uint8_t sub, uint32_t offset, uint8_t *buf,
+                         uint32_t cap, uint32_t *len, uint32_t *total)
+{
+    gard_fw_t *fw = fw_of(ctx);
+    const gard_od_entry_t *e;
+    const uint8_t *src;
+    uint8_t v[4];
+    uint32_t code, n;
+    if (fw == NULL || buf == NULL || len == NULL || total == NULL) {
+        return GARD_SDO_ABORT_GENERAL;
+    }
+    e = find(index, sub, &code);
+    if (e == NULL) {
+        return code;
+    }
+    if (e->access == GARD_OD_WO) {
+        return GARD_SDO_ABORT_WRITE_ONLY;
+    }
+    if (e->type == GARD_OD_VSTR) {
+        src = (const uint8_t *)(index == 0x1008u ? k_name : (index == 0x1009u ? k_hw : k_sw));
+        n = (uint32_t)strlen((const char *)src);
+    } else if (index == 0x2311u) {
+        src = fw->link.upload;
+        n = fw->link.upload_len;
+    } else if (index == 0x2321u) {
+        src = (const uint8_t *)fw->link.poly;
+        n = fw->link.poly_bytes;
+    } else {
+        code = read_value(fw, index, sub, v);
+        if (code != A_OK) {
+            return code;
+        }
+        src = v;
+        n = type_size(e->type);
+    }
+    *total = n;
+    if (offset > n) {
+        return GARD_SDO_ABORT_LENGTH;
+    }
+    *len = (n - offset < cap) ? n - offset : cap;
+    if (*len != 0u && src != NULL) {
+        memcpy(buf, src + offset, *len);
+    }
+    return A_OK;
+}
+
+/* ---- write ---------------------------------------------------------------- */
+
+/* Range check of a float: VALUE (non-finite), TOO_LOW, TOO_HIGH. lo_open:
+ * the low bound itself is not allowed. */
+static uint32_t check_f(float f, float lo, bool lo_open, float hi)
+{
+    if (!gard_fw_finite(f)) {
+        return GARD_SDO_ABORT_VALUE;
+    }
+    if (f < lo || (lo_open && f <= lo)) {
+        return GARD_SDO_ABORT_TOO_LOW;
+    }
+    if (f > hi) {
+        return GARD_SDO_ABORT_TOO_HIGH;
+    }
+    return A_OK;
+}
+
+static uint32_t status_abort(gard_fw_status_t st)
+{
+    switch (st) {
+    case GARD_FW_OK: return A_OK;
+    case GARD_FW_ESTATE: return GARD_SDO_ABORT_STATE;
+    case GARD_FW_ENOMEM: return GARD_SDO_ABORT_NO_MEMORY;
+    default: return GARD_SDO_ABORT_VALUE;
+    }
+}
+
+static uint32_t apply_params(gard_fw_t *fw, const gard_ctrl_params_t *p)
+{
+    if (gard_ctrl_params_check(p) != GARD_OK) {
+        return GARD_SDO_ABORT_VALUE;
+    }
+    if (fw->link.ctrl != NULL && gard_ctrl_set_params(fw->link.ctrl, p) != GARD_OK) {
+        return GARD_SDO_ABORT_VALUE;
+    }
+    fw->link.params = *p;
+    return A_OK;
+}
+
+static uint32_t rebuild_field(gard_fw_t *fw, float zone_mm, uint32_t method)
+{
+    gard_fw_link_t *l = &fw->link;
+    gard_spring_field_t *f = l->field;
+    float fres;
+    if (f == NULL || l->map == NULL) {
+        return GARD_SDO_ABORT_STATE;
+    }
+    fres = l->map->res_mm * (float)(1u << f->shift);
+    if (zone_mm / fres > 250.0f) {
+        return GARD_SDO_ABORT_TOO_HIGH;
+    }
+    if (gard_spring_init(f, l->map, f->shift, zone_mm, method, f->grid.index, l->field_index_cap,
+                         f->grid.pool, (size_t)f->grid.slots * f->grid.tile_bytes) != GARD_OK) {
+        return GARD_SDO_ABORT_VALUE;
+    }
+    if (gard_spring_build(f, l->map, l->scratch, l->scratch_bytes) != GARD_OK) {
+        return GARD_SDO_ABORT_NO_MEMORY;
+    }
+    return A_OK;
+}
+
+static uint32_t write_param(gard_fw_t *fw, uint8_t sub, const uint8_t *d)
+{
+    gard_fw_link_t *l = &fw->link;
+    gard_ctrl_params_t p = l->params;
+    float f = get_f(d);
+    uint32_t c = A_OK;
+    switch (sub) {
+    case 1u: c = check_f(f, 0.0f, false, l->max_speed); p.path_speed_mm_s = f; break;
+    case 2u:
+    case 3u:
+        c = check_f(f, -1000.0f, false, 1000.0f);
+        p.path_dir[sub - 2u] = f;
+        if (c == A_OK && p.path_dir[0] == 0.0f && p.path_dir[1] == 0.0f) {
+            c = GARD_SDO_ABORT_VALUE;
+        }
+        break;
+    case 4u:
+        if (d[0] > 1u) { c = GARD_SDO_ABORT_TOO_HIGH; }
+        p.path_centerline = d[0];
+        break;
+    case 5u: c = check_f(f, 0.01f, true, 1000.0f); p.admittance.mass_kg = f; break;
+    case 6u: c = check_f(f, 0.0f, false, 1.0e5f); p.admittance.damping_n_s_per_m = f; break;
+    case 7u: c = check_f(f, 0.0f, false, 10.0f); p.admittance.friction_mu = f; break;
+    case 8u: c = check_f(f, 0.0f, false, 100.0f); p.impedance.k_n_per_mm = f; break;
+    case 9u: c = check_f(f, 0.0f, false, 10.0f); p.impedance.c_n_s_per_mm = f; break;
+    case 10u: c = check_f(f, 0.0f, true, 1.0f); p.ievc.lookahead_s = f; break;
+    case 11u: c = check_f(f, 0.0f, false, 100.0f); p.guide_k_n_per_mm = f; break;
+    case 12u: c = check_f(f, 0.0f, false, 10.0f); p.guide_c_n_s_per_mm = f; break;
+    case 13u: c = check_f(f, 0.0f, true, 1000.0f); p.guide_lead_mm = f; break;
+    case 14u:
+    case 15u: {
+        float zone = (l->field != NULL) ? l->field->zone_mm : 0.0f;
+        uint32_t method = (l->field != NULL) ? l->field->method : 0u;
+        if (!configuration_state(fw)) {
+            return GARD_SDO_ABORT_STATE;
+        }
+        if (sub == 14u) {
+            c = check_f(f, 0.0f, true, 500.0f);
+            zone = f;
+        } else {
+            c = (d[0] > 1u) ? GARD_SDO_ABORT_TOO_HIGH : A_OK;
+            method = d[0];
+        }
+        if (c != A_OK) {
+            return c;
+        }
+        return rebuild_field(fw, zone, method);
+    }
+    case 16u: c = check_f(f, 0.0f, false, l->max_speed); p.ievc.recovery_speed_mm_s = f; break;
+    default: return GARD_SDO_ABORT_NO_SUB;
+    }
+    if (c != A_OK) {
+        return c;
+    }
+    return apply_params(fw, &p);
+}
+
+static uint32_t write_limit(gard_fw_t *fw, uint8_t sub, float f)
+{
+    gard_fw_link_t *l = &fw->link;
+    gard_ctrl_params_t p = l->params;
+    uint32_t c;
+    uint32_t ax = (sub - 3u) & 1u;
+    if (!configuration_state(fw)) {
+        return GARD_SDO_ABORT_STATE;
+    }
+    switch (sub) {
+    case 1u:
+        c = check_f(f, 0.0f, true, dev_speed(fw));
+        if (c != A_OK) {
+            return c;
+        }
+        p.v_max_mm_s = f;
+        p.path_speed_mm_s = minf(p.path_speed_mm_s, f);
+        p.ievc.recovery_speed_mm_s = minf(p.ievc.recovery_speed_mm_s, f);
+        c = apply_params(fw, &p);
+        if (c == A_OK) {
+            l->max_speed = f;
+            l->move[2] = minf(l->move[2], f);
+        }
+        return c;
+    case 2u:
+        c = check_f(f, 0.0f, true, dev_force(fw));
+        if (c == A_OK) {
+            l->max_force = f;
+            fw->safety.cfg.force_limit_n[0] = f;
+            fw->safety.cfg.force_limit_n[1] = f;
+        }
+        return c;
+    case 3u:
+    case 4u:
+        c = check_f(f, fw->cfg.safety.soft_min_mm[ax], false, l->ws_max[ax] - 10.0f);
+        if (c != A_OK) {
+            return c;
+        }
+        p.workspace_min_mm[ax] = f;
+        c = apply_params(fw, &p);
+        if (c == A_OK) {
+            l->ws_min[ax] = f;
+        }
+        return c;
+    case 5u:
+    case 6u:
+        ax = (sub - 5u) & 1u;
+        c = check_f(f, l->ws_min[ax] + 10.0f, false, fw->cfg.safety.soft_max_mm[ax]);
+        if (c != A_OK) {
+            return c;
+        }
+        p.workspace_max_mm[ax] = f;
+        c = apply_params(fw, &p);
+        if (c == A_OK) {
+            l->ws_max[ax] = f;
+        }
+        return c;
+    default:
+        return GARD_SDO_ABORT_NO_SUB;
+    }
+}
+
+static uint32_t command(gard_fw_t *fw, uint8_t cmd)
+{
+    gard_fw_status_t st;
+    switch (cmd) {
+    case 1u: st = gard_fw_home(fw); break;
+    case 2u: st = gard_fw_halt(fw); break;
+    case 3u: st = gard_fw_tare(fw); break;
+    case 4u: st = gard_fw_reset_fault(fw); break;
+    case 5u: st = gard_fw_estop(fw); break;
+    default: return (cmd == 0u) ? GARD_SDO_ABORT_TOO_LOW : GARD_SDO_ABORT_TOO_HIGH;
+    }
+    fw->link.last_cmd = (int32_t)st;
+    return status_abort(st);
+}
+
+static uint32_t mode_select(gard_fw_t *fw, uint8_t mode)
+{
+    gard_fw_status_t st;
+    if (mode >= (uint8_t)GARD_MODE_COUNT) {
+        return GARD_SDO_ABORT_TOO_HIGH;
+    }
+    if (mode == 0u) {
+        st = gard_fw_halt(fw);
+    } else if (fw->link.ctrl == NULL) {
+        st = GARD_FW_ESTATE;
+    } else {
+        st = gard_fw_run_mode(fw, mode);
+    }
+    fw->link.last_cmd = (int32_t)st;
+    return (st == GARD_FW_ERANGE) ? GARD_SDO_ABORT_VALUE : status_abort(st);
+}
+
+static uint32_t check_xy(const gard_fw_link_t *l, uint32_t ax, float v)
+{
+    return check_f(v, l->ws_min[ax], false, l->ws_max[ax]);
+}
+
+static uint32_t move_go(gard_fw_t *fw)
+{
+    gard_fw_link_t *l = &fw->link;
+    gard_fw_status_t st;
+    if (check_xy(l, 0u, l->move[0]) != A_OK || check_xy(l, 1u, l->move[1]) != A_OK ||
+        check_f(l->move[2], 0.0f, true, l->max_speed) != A_OK) {
+        return GARD_SDO_ABORT_VALUE; /* the limits changed since the values were set */
+    }
+    st = gard_fw_move_to(fw, l->move[0], l->move[1], l->move[2]);
+    l->last_cmd = (int32_t)st;
+    return (st == GARD_FW_ERANGE) ? GARD_SDO_ABORT_VALUE : status_abort(st);
+}
+
+static uint32_t map_commit(gard_fw_t *fw)
+{
+    gard_fw_link_t *l = &fw->link;
+    gard_map_t *m = l->map;
+    gard_spring_field_t *f = l->field;
+    uint32_t mixed = 0u;
+    gard_fw_status_t st;
+    if (!configuration_state(fw) || m == NULL) {
+        return GARD_SDO_ABORT_STATE;
+    }
+    if (l->upload_len == 0u || l->upload_open ||
+        gard_crc32(0u, l->upload, l->upload_len) != l->up_crc) {
+        return GARD_SDO_ABORT_CRC;
+    }
+    if (l->up_w == 0u || l->up_h == 0u || l->up_w > GARD_GRID_MAX_SIDE ||
+        l->up_h > GARD_GRID_MAX_SIDE || check_f(l->up_res, 0.0f, true, 100.0f) != A_OK ||
+        !gard_fw_finite(l->up_origin[0]) || !gard_fw_finite(l->up_origin[1])) {
+        return GARD_SDO_ABORT_VALUE;
+    }
+    if (gard_grid_index_len(l->up_w, l->up_h) > l->map_index_cap) {
+        return GARD_SDO_ABORT_NO_MEMORY;
+    }
+    if (f != NULL) {
+        uint32_t fw_w = gard_spring_field_side(l->up_w, f->shift);
+        uint32_t fw_h = gard_spring_field_side(l->up_h, f->shift);
+        float fres = l->up_res * (float)(1u << f->shift);
+        if (gard_grid_index_len(fw_w, fw_h) > l->field_index_cap) {
+            return GARD_SDO_ABORT_NO_MEMORY;
+        }
+        if (f->zone_mm / fres > 250.0f) {
+            return GARD_SDO_ABORT_VALUE;
+        }
+    }
+    st = gard_map_codec_check(l->upload, l->upload_len, l->up_w, l->up_h, &mixed);
+    if (st == GARD_FW_ENOMEM) {
+        return GARD_SDO_ABORT_NO_MEMORY;
+    }
+    if (st != GARD_FW_OK) {
+        return GARD_SDO_ABORT_STORE;
+    }
+    if (mixed > m->grid.slots) {
+        return GARD_SDO_ABORT_NO_MEMORY;
+    }
+    /* from here on the new map replaces the old one */
+    if (gard_map_init(m, l->up_w, l->up_h, l->up_res, l->up_origin[0], l->up_origin[1],
+                      m->grid.index, l->map_index_cap, m->grid.pool,
+                      (size_t)m->grid.slots * m->grid.tile_bytes) != GARD_OK ||
+        gard_map_codec_apply(m, l->upload, l->upload_len) != GARD_FW_OK) {
+        return GARD_SDO_ABORT_GENERAL; /* cannot happen after the checks above */
+    }
+    l->map_crc = l->up_crc;
+    l->map_gen++;
+    l->upload_committed = true;
+    if (l->ctrl != NULL) {
+        gard_ctrl_reset(l->ctrl);
+    }
+    if (f != NULL) {
+        return rebuild_field(fw, f->zone_mm, f->method);
+    }
+    return A_OK;
+}
+
+static uint32_t map_edit(gard_fw_t *fw)
+{
+    gard_fw_link_t *l = &fw->link;
+    gard_rect_t r;
+    gard_status_t st;
+    const float *p = l->edit_p;
+    uint32_t k;
+    if (l->map == NULL) {
+        return GARD_SDO_ABORT_STATE;
+    }
+    for (k = 0u; k < 4u; k++) {
+        if (!gard_fw_finite(p[k])) {
+            return GARD_SDO_ABORT_VALUE;
+        }
+    }
+    memset(&r, 0, sizeof(r));
+    switch (l->edit_shape) {
+    case 1u:
+        if (p[2] <= 0.0f) {
+            return GARD_SDO_ABORT_VALUE;
+        }
+        st = gard_map_disc(l->map, p[0], p[1], p[2], l->edit_value, &r);
+        break;
+    case 2u:
+        st = gard_map_rect(l->map, p[0], p[1], p[2], p[3], l->edit_value, &r);
+        break;
+    default:
+        if (l->poly_bytes < 8u) {
+            return GARD_SDO_ABORT_NO_DATA;
+        }
+        if (p[2] <= 0.0f) {
+            return GARD_SDO_ABORT_VALUE;
+        }
+        st = gard_map_polyline(l->map, l->poly, l->poly_bytes / 8u, p[2], l->edit_value, &r);
+        break;
+    }
+    if (st == GARD_ENOMEM) {
+        return GARD_SDO_ABORT_NO_MEMORY;
+    }
+    if (st != GARD_OK) {
+        return GARD_SDO_ABORT_VALUE;
+    }
+    l->map_gen++;
+    if (l->field != NULL && l->field->valid != 0 && r.x0 < r.x1 && r.y0 < r.y1 &&
+        gard_spring_update(l->field, l->map, &r, l->scratch, l->scratch_bytes) != GARD_OK) {
+        return GARD_SDO_ABORT_NO_MEMORY;
+    }
+    return A_OK;
+}
+
+static uint32_t write_domain(gard_fw_t *fw, uint16_t index, uint32_t offset, const uint8_t *data,
+                             uint32_t len, uint32_t total, bool last)
+{
+    gard_fw_link_t *l = &fw->link;
+    if (index == 0x2311u) {
+        if (data == NULL && !last) { /* open */
+            if (l->upload == NULL || total > l->upload_cap) {
+                l->upload_len = 0u;
+                return GARD_SDO_ABORT_NO_MEMORY;
+            }
+            l->upload_len = 0u;
+            l->upload_open = true;
+            l->upload_committed = false;
+            return A_OK;
+        }
+        if (data == NULL) { /* the transfer died */
+            l->upload_len = 0u;
+            l->upload_open = false;
+            return A_OK;
+        }
+        if (!l->upload_open || offset > l->upload_cap || len > l->upload_cap - offset) {
+            l->upload_len = 0u;
+            l->upload_open = false;
+            return GARD_SDO_ABORT_NO_MEMORY;
+        }
+        memcpy(l->upload + offset, data, len);
+        if (last) {
+            l->upload_len = offset + len;
+            l->upload_open = false;
+            (void)total;
+        }
+        return A_OK;
+    }
+    /* 0x2321 polyline points */
+    if (data == NULL && !last) {
+        if (total < 8u || total > sizeof(l->poly) || (total % 8u) != 0u) {
+            return GARD_SDO_ABORT_LENGTH;
+        }
+        l->poly_bytes = 0u;
+        return A_OK;
+    }
+    if (data == NULL) {
+        l->poly_bytes = 0u;
+        return A_OK;
+    }
+    if (offset > sizeof(l->poly) || len > sizeof(l->poly) - offset) {
+        l->poly_bytes = 0u;
+        return GARD_SDO_ABORT_LENGTH;
+    }
+    memcpy((uint8_t *)l->poly + offset, data, len);
+    if (last) {
+        uint32_t k;
+        for (k = 0u; k < (offset + len) / 4u; k++) {
+            if (!gard_fw_finite(l->poly[k])) {
+                l->poly_bytes = 0u;
+                return GARD_SDO_ABORT_VALUE;
+            }
+        }
+        l->poly_bytes = offset + len;
+    }
+    return A_OK;
+}
+
+uint32_t gard_fw_od_write(void *ctx, uint16_t index, uint8_t sub, uint32_t offset,
+                          const uint8_t *data, uint32_t len, uint32_t total, bool last)
+{
+    gard_fw_t *fw = fw_of(ctx);
+    gard_fw_link_t *l;
+    const gard_od_entry_t *e;
+    uint32_t code;
+    float f;
+    if (fw == NULL || fw->hal == NULL) {
+        return GARD_SDO_ABORT_GENERAL;
+    }
+    l = &fw->link;
+    e = find(index, sub, &code);
+    if (e == NULL) {
+        return code;
+    }
+    if (e->access == GARD_OD_RO) {
+        return GARD_SDO_ABORT_READ_ONLY;
+    }
+    if (e->type == GARD_OD_DOMAIN) {
+        return write_domain(fw, index, offset, data, len, total, last);
+    }
+    if (data == NULL || offset != 0u || !last) {
+        return A_OK; /* fixed-size objects only see complete values */
+    }
+    if (len != type_size(e->type)) {
+        return GARD_SDO_ABORT_LENGTH;
+    }
+    f = (len == 4u) ? get_f(data) : 0.0f;
+    switch (index) {
+    case 0x1003u:
+        if (data[0] != 0u) {
+            return GARD_SDO_ABORT_VALUE;
+        }
+        l->history_n = 0u;
+        return A_OK;
+    case 0x1017u: {
+        /* the drives consume this heartbeat (0x1016): it cannot be turned
+         * off and must stay below their consumer time */
+        uint16_t ms = gard_co_get_u16(data);
+        if (ms == 0u) {
+            return GARD_SDO_ABORT_TOO_LOW;
+        }
+        if (ms > 60000u || (fw->can.cfg.drive_consumer_ms != 0u &&
+                            ms >= fw->can.cfg.drive_consumer_ms)) {
+            return GARD_SDO_ABORT_TOO_HIGH;
+        }
+        fw->can.cfg.own_heartbeat_ms = ms;
+        return A_OK;
+    }
+    case 0x1800u: case 0x1801u: case 0x1802u: case 0x1803u: {
+        uint16_t ms = gard_co_get_u16(data);
+        if (ms > 1000u) {
+            return GARD_SDO_ABORT_TOO_HIGH;
+        }
+        l->event_ms[index - 0x1800u] = ms;
+        l->tpdo_next_us[index - 0x1800u] = 0u;
+        return A_OK;
+    }
+    case 0x2010u:
+        return command(fw, data[0]);
+    case 0x2011u:
+        return mode_select(fw, data[0]);
+    case 0x2012u:
+        if (sub == 4u) {
+            return (data[0] == 1u) ? move_go(fw) : GARD_SDO_ABORT_VALUE;
+        }
+        code = (sub == 3u) ? check_f(f, 0.0f, true, l->max_speed) : check_xy(l, sub - 1u, f);
+        if (code == A_OK) {
+            l->move[sub - 1u] = f;
+        }
+        return code;
+    case 0x2100u:
+        return write_param(fw, sub, data);
+    case 0x2200u:
+        return write_limit(fw, sub, f);
+    case 0x2310u:
+        switch (sub) {
+        case 1u:
+        case 2u: {
+            uint16_t v = gard_co_get_u16(data);
+            if (v == 0u) {
+                return GARD_SDO_ABORT_TOO_LOW;
+            }
+            if (v > GARD_GRID_MAX_SIDE) {
+                return GARD_SDO_ABORT_TOO_HIGH;
+            }
+            if (sub == 1u) { l->up_w = v; } else { l->up_h = v; }
+            return A_OK;
+        }
+        case 3u:
+            code = check_f(f, 0.0f, true, 100.0f);
+            if (code == A_OK) { l->up_res = f; }
+            return code;
+        case 4u:
+        case 5u:
+            code = check_f(f, -1.0e4f, false, 1.0e4f);
+            if (code == A_OK) { l->up_origin[sub - 4u] = f; }
+            return code;
+        case 6u:
+            l->up_crc = gard_co_get_u32(data);
+            return A_OK;
+        default: /* 7 commit */
+            return (data[0] == 1u) ? map_commit(fw) : GARD_SDO_ABORT_VALUE;
+        }
+    case 0x2320u:
+        if (sub == 1u) {
+            if (data[0] < 1u) { return GARD_SDO_ABORT_TOO_LOW; }
+            if (data[0] > 3u) { return GARD_SDO_ABORT_TOO_HIGH; }
+            l->edit_shape = data[0];
+            return A_OK;
+        }
+        if (sub == 2u) {
+            if (data[0] > 1u) { return GARD_SDO_ABORT_TOO_HIGH; }
+            l->edit_value = data[0];
+            return A_OK;
+        }
+        if (sub == 7u) {
+            return (data[0] == 1u) ? map_edit(fw) : GARD_SDO_ABORT_VALUE;
+        }
+        code = check_f(f, -1.0e4f, false, 1.0e4f);
+        if (code == A_OK) {
+            l->edit_p[sub - 3u] = f;
+        }
+        return code;
+    case 0x2400u:
+    case 0x2401u:
+        code = check_xy(l, sub - 1u, f);
+        if (code == A_OK) {
+            (index == 0x2400u ? l->vlp : l->game)[sub - 1u] = f;
+        }
+        return code;
+    default:
+        return GARD_SDO_ABORT_READ_ONLY;
+    }
+}
+
+/* ---- frames ----------------------------------------------------------------- */
+
+static void rpdo(gard_fw_t *fw, const gard_hal_can_frame_t *f, bool vlp)
+{
+    gard_fw_link_t *l = &fw->link;
+    float x, y;
+    if (l->nmt != GARD_CO_STATE_OPERATIONAL) {
+        return;
+    }
+    if (f->dlc < 8u) {
+        l->rpdo_rejected++;
+        return;
+    }
+    x = get_f(&f->data[0]);
+    y = get_f(&f->data[4]);
+    if (check_xy(l, 0u, x) != A_OK || check_xy(l, 1u, y) != A_OK) {
+        l->rpdo_rejected++;
+        return;
+    }
+    if (!vlp) {
+        l->game[0] = x;
+        l->game[1] = y;
+        return;
+    }
+    l->vlp[0] = x;
+    l->vlp[1] = y;
+    if (l->ctrl != NULL && current_mode(fw) == (uint8_t)GARD_MODE_GUIDED) {
+        l->ctrl->vlp_mm[0] = x;
+        l->ctrl->vlp_mm[1] = y;
+    }
+}
+
+int32_t gard_fw_link_on_frame(gard_fw_t *fw, const gard_hal_can_frame_t *f, uint64_t now_us,
+                              gard_hal_can_frame_t *resp, uint8_t *resp_n)
+{
+    gard_fw_link_t *l;
+    if (fw == NULL || f == NULL || resp == NULL || resp_n == NULL) {
+        return GARD_FW_EINVAL;
+    }
+    l = &fw->link;
+    *resp_n = 0u;
+    if (f->id == GARD_CO_COB_NMT) {
+        if (f->dlc < 2u || (f->data[1] != 0u && f->data[1] != l->node)) {
+            return 0; /* another node's (the drives see it too) */
+        }
+        switch (f->data[0]) {
+        case GARD_CO_NMT_START: l->nmt = GARD_CO_STATE_OPERATIONAL; break;
+        case GARD_CO_NMT_STOP: l->nmt = GARD_CO_STATE_STOPPED; break;
+        case GARD_CO_NMT_PREOPERATIONAL: l->nmt = GARD_CO_STATE_PREOPERATIONAL; break;
+        case GARD_CO_NMT_RESET_NODE:
+        case GARD_CO_NMT_RESET_COMM:
+            comm_defaults(l);
+            fw->can.cfg.own_heartbeat_ms = fw->cfg.can.own_heartbeat_ms;
+            l->sdo.state = GARD_SDO_SERVER_IDLE;
+            break;
+        default: break;
+        }
+        fw->can.own_state = l->nmt;
+        return 0; /* the CiA 402 master may look at NMT frames too */
+    }
+    if (f->id == GARD_CO_COB_SDO_RX + l->node) {
+        l->frames_in++;
+        if (l->nmt != GARD_CO_STATE_STOPPED &&
+            gard_sdo_server_on_frame(&l->sdo, f, now_us, resp) == 1) {
+            *resp_n = 1u;
+            l->frames_out++;
+        }
+        return 1;
+    }
+    if (f->id == 0x200u + l->node || f->id == 0x300u + l->node) {
+        rpdo(fw, f, f->id == 0x200u + l->node);
+        return 1;
+    }
+    return 0;
+}
+
+static void tpdo(const gard_fw_t *fw, uint32_t k, gard_hal_can_frame_t *f)
+{
+    memset(f, 0, sizeof(*f));
+    f->id = k_tpdo_cob[k];
+    f->dlc = 8u;
+    switch (k) {
+    case 0u: put_f(&f->data[0], fw->pos_mm[0]); put_f(&f->data[4], fw->pos_mm[1]); break;
+    case 1u: put_f(&f->data[0], fw->vel_mm_s[0]); put_f(&f->data[4], fw->vel_mm_s[1]); break;
+    case 2u: put_f(&f->data[0], fw->force_n[0]); put_f(&f->data[4], fw->force_n[1]); break;
+    default:
+        f->data[0] = (uint8_t)fw->state;
+        f->data[1] = current_mode(fw);
+        f->data[2] = (uint8_t)fw->safety.first;
+        f->data[3] = status_flags(fw);
+        gard_co_put_u32(&f->data[4], fw->safety.latched);
+        break;
+    }
+}
+
+int32_t gard_fw_link_tick(gard_fw_t *fw, uint64_t now_us, gard_hal_can_frame_t *out, uint32_t cap)
+{
+    gard_fw_link_t *l;
+    uint32_t n = 0u, k, fault;
+    uint32_t latched;
+    if (fw == NULL || out == NULL) {
+        return GARD_FW_EINVAL;
+    }
+    l = &fw->link;
+    if (n < cap && gard_sdo_server_poll(&l->sdo, now_us, &out[n]) == 1) {
+        n++;
+    }
+    /* EMCY for every newly latched fault, error reset when cleared */
+    latched = fw->safety.latched;
+    if (latched == 0u && l->announced != 0u && n < cap) {
+        memset(&out[n], 0, sizeof(out[n]));
+        out[n].id = GARD_CO_COB_EMCY + l->node;
+        out[n].dlc = 8u;
+        n++;
+        l->announced = 0u;
+    }
+    for (fault = 1u; fault < (uint32_t)GARD_FW_FAULT_COUNT && n < cap; fault++) {
+        uint32_t b = BIT(fault);
+        if ((latched & b) == 0u || (l->announced & b) != 0u) {
+            continue;
+        }
+        l->announced |= b;
+        memset(&out[n], 0, sizeof(out[n]));
+        out[n].id = GARD_CO_COB_EMCY + l->node;
+        out[n].dlc = 8u;
+        gard_co_put_u16(&out[n].data[0], gard_fw_link_emcy_code(fault));
+        out[n].data[2] = gard_fw_link_error_register(latched);
+        out[n].data[3] = (uint8_t)fault;
+        gard_co_put_u32(&out[n].data[4], latched);
+        n++;
+        memmove(&l->history[1], &l->history[0], sizeof(l->history) - sizeof(l->history[0]));
+        l->history[0] = (uint32_t)gard_fw_link_emcy_code(fault) | (fault << 16);
+        if (l->history_n < GARD_FW_LINK_HISTORY) {
+            l->history_n++;
+        }
+    }
+    if (l->nmt == GARD_CO_STATE_OPERATIONAL) {
+        for (k = 0u; k < GARD_FW_LINK_TPDOS && n < cap; k++) {
+            uint64_t period = (uint64_t)l->event_ms[k] * 1000u;
+            if (period == 0u || now_us < l->tpdo_next_us[k]) {
+                continue;
+            }
+            tpdo(fw, k, &out[n++]);
+            l->tpdo_next_us[k] += period;
+            if (l->tpdo_next_us[k] <= now_us) {
+                l->tpdo_next_us[k] = now_us + period;
+            }
+        }
+    }
+    return (int32_t)n;
+}
