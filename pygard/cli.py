@@ -17,6 +17,22 @@ def _cmd_demo(a) -> int:
     return demo.main(quick=a.quick)
 
 
+def _cmd_sim(a) -> int:
+    import json
+
+    from . import scenario
+
+    res = scenario.run(scenario.load(a.scenario), a.out, progress=lambda s: print(s, flush=True))
+    print(json.dumps({k: v for k, v in res.items() if not k.startswith("_")}, indent=1, default=float))
+    return 0
+
+
+def _cmd_report(a) -> int:
+    from . import report
+
+    return report.main(a.out, quick=a.quick)
+
+
 def _cmd_map(a) -> int:
     from . import mapcli
 
@@ -33,6 +49,14 @@ def build_parser() -> argparse.ArgumentParser:
     d = sub.add_parser("demo", help="run every mode on the simulated device and print its errors")
     d.add_argument("--quick", action="store_true", help="shorter runs")
     d.set_defaults(func=_cmd_demo)
+    sm = sub.add_parser("sim", help="run one scenario file hardware-in-the-loop; metrics JSON + telemetry NPZ")
+    sm.add_argument("scenario", help="scenario file (.toml or .json), see pygard/scenario.py")
+    sm.add_argument("-o", "--out", default=None, help="folder for metrics.json and telemetry.npz")
+    sm.set_defaults(func=_cmd_sim)
+    rp = sub.add_parser("report", help="the paper's experiments HIL, with a Markdown/PNG report")
+    rp.add_argument("-o", "--out", default="out/report", help="report folder")
+    rp.add_argument("--quick", action="store_true", help="shorter runs")
+    rp.set_defaults(func=_cmd_report)
     from . import mapcli
 
     mapcli.add_parser(sub)

@@ -273,8 +273,9 @@ def evaluate(sc: dict, built: Built, tel, rig) -> dict:
     pos = tel.true_pos_mm[skip:]
     out = {"ticks": len(tel), "duration_s": float(sc["duration_s"])}
     d = metrics.distance_outside(built.mrm, pos)
-    out["mae_mm"] = float(np.mean(d))
-    out["max_outside_mm"] = float(np.max(d))
+    # (far from any permitted cell, e.g. in a zone around a point: not a restriction metric)
+    out["mae_mm"] = float(np.mean(d)) if np.all(np.isfinite(d)) else None
+    out["max_outside_mm"] = float(np.max(d)) if np.all(np.isfinite(d)) else None
     if built.shape is not None:
         di = built.shape.ideal_distance(pos[::10])
         out["ideal_mean_mm"] = float(np.mean(di))

@@ -1,7 +1,10 @@
 #!/usr/bin/env bash
-# The main job: set up, then run every GARD mode on the emulated device and
-# print each mode's errors beside the paper's figures.
+# The main job: set up, then run the paper's experiments on the emulated
+# device — the firmware (C, host port) with the control core, the CiA 402
+# drives, the ADS1232 load cell and a patient model over a virtual CAN bus in
+# virtual time — print our figures beside the paper's and write a report
+# (out/report/report.md with plots).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 bash scripts/setup.sh
-exec .venv/bin/gard demo "$@"
+exec .venv/bin/gard report -o out/report "$@"
