@@ -1,1 +1,726 @@
-int main(void){return 0;}
+/* test_sdo.c - the host link (node 0x10): byte-exact SDO exchanges against
+ * the object dictionary of docs/device-od.md, map upload and commit, abort
+ * codes, the clinician-limit state rules, EMCY / TPDO / RPDO. */
+#include <string.h>
+
+#include "fake_hal.h"
+#include "gard_fw.h"
+#include "gard_map_codec.h"
+#include "test_util.h"
+
+#define MAP_W 2600u
+#define MAP_H 2200u
+#define MAP_RES 0.25f
+#define MAP_SLOTS 1024u
+#define FIELD_SHIFT 2u
+#define FIELD_SLOTS 400u
+#define RING_MAX 64u
+
+static fake_hal_t F;
+#define NOW() F.hal.now_us(F.hal.ctx)
+static gard_fw_t FW;
+static gard_fw_config_t CFG;
+static gard_map_t MAP;
+static uint16_t MAP_INDEX[82u * 69u];
+static uint32_t MAP_POOL[MAP_SLOTS * 32u];
+static gard_spring_field_t FIELD;
+static uint16_t FIELD_INDEX[21u * 18u];
+static uint32_t FIELD_POOL[FIELD_SLOTS * 256u];
+static uint32_t SCRATCH[64u * 1024u];
+static gard_ring_point_t RING_PTS[60000];
+static uint32_t RING_START[RING_MAX + 2u];
+static gard_ring_cache_t RINGS;
+static gard_ctrl_t CTRL;
+static uint8_t UPLOAD[16u * 1024u];
+static uint8_t ENC[64u * 1024u];
+
+static void tick(void)
+{
+    fake_advance(&F, 1000u);
+    CHECK_EQ(gard_fw_tick(&FW), GARD_FW_OK);
+}
+
+static int until_state(gard_fw_state_t s, int max)
+{
+    int i;
+    for (i = 1; i <= max; i++) {
+        tick();
+        if (FW.state == s) {
+            return i;
+        }
+    }
+    return -1;
+}
+
+static void circle_map(gard_map_t *m, uint16_t *index, size_t index_len, void *pool,
+                       size_t pool_bytes, float r)
+{
+    CHECK_EQ(gard_map_init(m, MAP_W, MAP_H, MAP_RES, 0.0f, 0.0f, index, index_len, pool,
+                           pool_bytes), GARD_OK);
+    CHECK_EQ(gard_map_disc(m, 325.0f, 275.0f, r + 0.25f, 1u, NULL), GARD_OK);
+    CHECK_EQ(gard_map_disc(m, 325.0f, 275.0f, r - 0.25f, 0u, NULL), GARD_OK);
+}
+
+static void setup(void)
+{
+    gard_ctrl_params_t p;
+    int i;
+    fake_hal_init(&F);
+    fake_attach_drives(&F, 100.0, 80.0);
+    for (i = 0; i < 3; i++) {
+        F.ads[i].code = 20000 * (i + 1);
+        F.ads[i].noise = 3;
+    }
+    gard_fw_config_default(&CFG);
+    CHECK_EQ(gard_fw_init(&FW, &F.hal, &CFG), GARD_FW_OK);
+    circle_map(&MAP, MAP_INDEX, sizeof(MAP_INDEX) / 2u, MAP_POOL, sizeof(MAP_POOL), 100.0f);
+    CHECK_EQ(gard_spring_init(&FIELD, &MAP, FIELD_SHIFT, 12.0f, GARD_SPRING_DISTANCE, FIELD_INDEX,
+                              sizeof(FIELD_INDEX) / 2u, FIELD_POOL, sizeof(FIELD_POOL)), GARD_OK);
+    CHECK_EQ(gard_spring_build(&FIELD, &MAP, SCRATCH, sizeof(SCRATCH)), GARD_OK);
+    CHECK(gard_ring_cache_points(2u, RING_MAX) <= sizeof(RING_PTS) / sizeof(RING_PTS[0]));
+    CHECK_EQ(gard_ring_cache_init(&RINGS, 2u, RING_MAX, RING_PTS, sizeof(RING_PTS) / sizeof(RING_PTS[0]),
+                                  RING_START, RING_MAX + 2u), GARD_OK);
+    gard_ctrl_default_params(&p);
+    CHECK_EQ(gard_ctrl_init(&CTRL, &p, &MAP, &FIELD, &RINGS), GARD_OK);
+    CHECK_EQ(gard_fw_attach_core(&FW, &CTRL, &MAP, &FIELD, SCRATCH, sizeof(SCRATCH)), GARD_FW_OK);
+    CHECK_EQ(gard_fw_set_upload_buffer(&FW, UPLOAD, sizeof(UPLOAD)), GARD_FW_OK);
+}
+
+static void setup_ready(void)
+{
+    setup();
+    CHECK(until_state(GARD_FW_STATE_HOMING, 2000) > 0);
+    CHECK_EQ(gard_fw_home(&FW), GARD_FW_OK);
+    CHECK(until_state(GARD_FW_STATE_READY, 20000) > 0);
+}
+
+/* ---- SDO helpers: one request in, the response out ------------------------ */
+
+static gard_hal_can_frame_t R; /* last response */
+static int FRAMES;             /* frames on the bus (requests + responses) */
+
+static int sdo(const uint8_t d[8])
+{
+    gard_hal_can_frame_t q;
+    uint8_t n = 0u;
+    memset(&q, 0, sizeof(q));
+    q.id = 0x610u;
+    q.dlc = 8u;
+    memcpy(q.data, d, 8u);
+    memset(&R, 0, sizeof(R));
+    CHECK_EQ(gard_fw_link_on_frame(&FW, &q, NOW(), &R, &n), 1);
+    FRAMES += 1 + (int)n;
+    return n;
+}
+
+static uint32_t abort_code(void)
+{
+    return (R.data[0] == 0x80u) ? gard_co_get_u32(&R.data[4]) : 0u;
+}
+
+static uint32_t wr(uint16_t idx, uint8_t sub, uint32_t v, uint8_t size)
+{
+    uint8_t d[8] = {0};
+    d[0] = (uint8_t)(0x23u | ((4u - size) << 2));
+    gard_co_put_u16(&d[1], idx);
+    d[3] = sub;
+    gard_co_put_u32(&d[4], v);
+    CHECK_EQ(sdo(d), 1);
+    if (R.data[0] == 0x60u) {
+        CHECK_EQ(gard_co_get_u16(&R.data[1]), idx);
+        CHECK_EQ(R.data[3], sub);
+        return 0u;
+    }
+    return abort_code();
+}
+
+static uint32_t wrf(uint16_t idx, uint8_t sub, float f)
+{
+    uint32_t u;
+    memcpy(&u, &f, 4u);
+    return wr(idx, sub, u, 4u);
+}
+
+static uint32_t rd(uint16_t idx, uint8_t sub, uint32_t *v)
+{
+    uint8_t d[8] = {0x40u, 0, 0, 0, 0, 0, 0, 0};
+    gard_co_put_u16(&d[1], idx);
+    d[3] = sub;
+    CHECK_EQ(sdo(d), 1);
+    if ((R.data[0] & 0xE3u) == 0x43u) {
+        *v = gard_co_get_u32(&R.data[4]);
+        return 0u;
+    }
+    return abort_code();
+}
+
+static float rdf(uint16_t idx, uint8_t sub)
+{
+    uint32_t u = 0u;
+    float f;
+    CHECK_EQ(rd(idx, sub, &u), 0u);
+    memcpy(&f, &u, 4u);
+    return f;
+}
+
+/* Segmented download of data[len] to idx:sub. Returns 0 or the abort code. */
+static uint32_t download(uint16_t idx, uint8_t sub, const uint8_t *data, uint32_t len)
+{
+    uint8_t d[8] = {0x21u, 0, 0, 0, 0, 0, 0, 0};
+    uint32_t off = 0u;
+    uint8_t t = 0u;
+    gard_co_put_u16(&d[1], idx);
+    d[3] = sub;
+    gard_co_put_u32(&d[4], len);
+    CHECK_EQ(sdo(d), 1);
+    if (R.data[0] != 0x60u) {
+        return abort_code();
+    }
+    do {
+        uint32_t n = (len - off > 7u) ? 7u : len - off;
+        uint8_t s[8] = {0};
+        bool last = off + n >= len;
+        s[0] = (uint8_t)((t << 4) | ((7u - n) << 1) | (last ? 1u : 0u));
+        memcpy(&s[1], data + off, n);
+        CHECK_EQ(sdo(s), 1);
+        if (R.data[0] != (uint8_t)(0x20u | (t << 4))) {
+            return abort_code();
+        }
+        off += n;
+        t ^= 1u;
+    } while (off < len);
+    return 0u;
+}
+
+/* Segmented upload into out[cap]; *len. Returns 0 or the abort code. */
+static uint32_t upload(uint16_t idx, uint8_t sub, uint8_t *out, uint32_t cap, uint32_t *len)
+{
+    uint8_t d[8] = {0x40u, 0, 0, 0, 0, 0, 0, 0};
+    uint32_t total, off = 0u;
+    uint8_t t = 0u;
+    gard_co_put_u16(&d[1], idx);
+    d[3] = sub;
+    CHECK_EQ(sdo(d), 1);
+    if (R.data[0] != 0x41u) {
+        return abort_code();
+    }
+    total = gard_co_get_u32(&R.data[4]);
+    while (off < total) {
+        uint8_t s[8] = {0};
+        uint32_t n;
+        s[0] = (uint8_t)(0x60u | (t << 4));
+        CHECK_EQ(sdo(s), 1);
+        if ((R.data[0] & 0xE0u) != 0u) {
+            return abort_code();
+        }
+        CHECK_EQ((R.data[0] >> 4) & 1u, t);
+        n = 7u - ((uint32_t)(R.data[0] >> 1) & 7u);
+        if (off + n <= cap) {
+            memcpy(out + off, &R.data[1], n);
+        }
+        off += n;
+        t ^= 1u;
+        if ((R.data[0] & 1u) != 0u) {
+            break;
+        }
+    }
+    *len = off;
+    CHECK_EQ(off, total);
+    return 0u;
+}
+
+/* ---- tests ---------------------------------------------------------------- */
+
+static void test_expedited_bytes(void)
+{
+    const uint8_t req[8] = {0x40u, 0x18u, 0x10u, 0x02u, 0, 0, 0, 0};
+    const uint8_t want[8] = {0x43u, 0x18u, 0x10u, 0x02u, 0x44u, 0x52u, 0x41u, 0x47u};
+    const uint8_t req2[8] = {0x40u, 0x17u, 0x10u, 0x00u, 0, 0, 0, 0};
+    const uint8_t want2[8] = {0x4Bu, 0x17u, 0x10u, 0x00u, 0x64u, 0x00u, 0, 0};
+    const uint8_t w[8] = {0x23u, 0x00u, 0x21u, 0x01u, 0x00u, 0x00u, 0xF0u, 0x41u}; /* 30.0f */
+    const uint8_t wok[8] = {0x60u, 0x00u, 0x21u, 0x01u, 0, 0, 0, 0};
+    setup();
+    CHECK_EQ(sdo(req), 1);
+    CHECK_EQ(R.id, 0x590u);
+    CHECK_EQ(R.dlc, 8u);
+    CHECK(memcmp(R.data, want, 8u) == 0);
+    CHECK_EQ(sdo(req2), 1);
+    CHECK(memcmp(R.data, want2, 8u) == 0);
+    CHECK_EQ(sdo(w), 1);
+    CHECK(memcmp(R.data, wok, 8u) == 0);
+    CHECK_NEAR(rdf(0x2100u, 1u), 30.0, 0.0);
+    CHECK_NEAR(CTRL.params.path_speed_mm_s, 30.0, 0.0);
+    {
+        uint32_t v = 0u;
+        CHECK_EQ(rd(0x2000u, 1u, &v), 0u);
+        CHECK_EQ(R.data[0], 0x4Fu); /* u8: 1 byte indicated */
+        CHECK_EQ(v & 0xFFu, (uint32_t)FW.state);
+        CHECK_EQ(rd(0x1018u, 0u, &v), 0u);
+        CHECK_EQ(v & 0xFFu, 4u);
+    }
+}
+
+static void test_segmented_string(void)
+{
+    uint8_t buf[64];
+    uint32_t n = 0u;
+    const uint8_t want_init[8] = {0x41u, 0x08u, 0x10u, 0x00u, 15u, 0, 0, 0};
+    const uint8_t q[8] = {0x40u, 0x08u, 0x10u, 0x00u, 0, 0, 0, 0};
+    setup();
+    CHECK_EQ(sdo(q), 1);
+    CHECK(memcmp(R.data, want_init, 8u) == 0);
+    {
+        const uint8_t s0[8] = {0x60u, 0, 0, 0, 0, 0, 0, 0};
+        const uint8_t want0[8] = {0x00u, 'G', 'A', 'R', 'D', ' ', 'c', 'o'};
+        CHECK_EQ(sdo(s0), 1);
+        CHECK(memcmp(R.data, want0, 8u) == 0);
+    }
+    CHECK_EQ(upload(0x1008u, 0u, buf, sizeof(buf), &n), 0u);
+    CHECK_EQ(n, 15u);
+    CHECK(memcmp(buf, "GARD controller", 15u) == 0);
+}
+
+static size_t encode_circle(float r)
+{
+    static gard_map_t m;
+    static uint16_t idx[82u * 69u];
+    static uint32_t pool[MAP_SLOTS * 32u];
+    size_t len = 0u;
+    circle_map(&m, idx, sizeof(idx) / 2u, pool, sizeof(pool), r);
+    CHECK_EQ(gard_map_codec_encode(&m, ENC, sizeof(ENC), &len), GARD_FW_OK);
+    return len;
+}
+
+static bool maps_equal(const gard_map_t *a, const gard_map_t *b)
+{
+    uint32_t x, y;
+    if (a->grid.width != b->grid.width || a->grid.height != b->grid.height) {
+        return false;
+    }
+    for (y = 0u; y < a->grid.height; y++) {
+        for (x = 0u; x < a->grid.width; x++) {
+            if (gard_grid_get(&a->grid, (int32_t)x, (int32_t)y, 0u) !=
+                gard_grid_get(&b->grid, (int32_t)x, (int32_t)y, 0u)) {
+                return false;
+            }
+        }
+    }
+    return true;
+}
+
+static uint32_t upload_map(const uint8_t *data, uint32_t len, uint32_t crc)
+{
+    uint32_t a;
+    CHECK_EQ(wr(0x2310u, 1u, MAP_W, 2u), 0u);
+    CHECK_EQ(wr(0x2310u, 2u, MAP_H, 2u), 0u);
+    CHECK_EQ(wrf(0x2310u, 3u, MAP_RES), 0u);
+    CHECK_EQ(wrf(0x2310u, 4u, 0.0f), 0u);
+    CHECK_EQ(wrf(0x2310u, 5u, 0.0f), 0u);
+    a = download(0x2311u, 0u, data, len);
+    if (a != 0u) {
+        return a;
+    }
+    CHECK_EQ(wr(0x2310u, 6u, crc, 4u), 0u);
+    return wr(0x2310u, 7u, 1u, 1u);
+}
+
+static void test_map_upload_circle(void)
+{
+    static gard_map_t ref;
+    static uint16_t idx[82u * 69u];
+    static uint32_t pool[MAP_SLOTS * 32u];
+    size_t len;
+    uint32_t v = 0u, n = 0u;
+    int frames;
+    double ms;
+    setup();
+    len = encode_circle(120.0f); /* a different circle than the one attached */
+    CHECK(len < sizeof(UPLOAD));
+    FRAMES = 0;
+    CHECK_EQ(upload_map(ENC, (uint32_t)len, gard_crc32(0u, ENC, len)), 0u);
+    frames = FRAMES;
+    /* 8 data bytes per frame: 111 bits + worst-case stuffing (24) = 135 us at 1 Mbit/s */
+    ms = (double)frames * 135.0 / 1000.0;
+    printf("  circle r=120 mm, 0.5 mm band, 0.25 mm cells, 2600x2200: %u bytes encoded, "
+           "%d frames (upload incl. geometry, CRC, commit), %.1f ms at 1 Mbit/s\n",
+           (unsigned)len, frames, ms);
+    CHECK(ms < 1000.0);
+    circle_map(&ref, idx, sizeof(idx) / 2u, pool, sizeof(pool), 120.0f);
+    CHECK(maps_equal(&MAP, &ref));
+    CHECK_EQ(MAP.grid.used, ref.grid.used);
+    CHECK_EQ(FIELD.valid, 1);
+    CHECK_EQ(rd(0x2300u, 6u, &v), 0u);
+    CHECK_EQ(v, gard_crc32(0u, ENC, len));
+    CHECK_EQ(rd(0x2300u, 7u, &v), 0u);
+    CHECK_EQ(v, 1u);
+    CHECK_EQ(rd(0x2310u, 8u, &v), 0u);
+    CHECK_EQ(v, (uint32_t)len);
+    /* the staged data reads back (segmented upload) */
+    {
+        static uint8_t back[16u * 1024u];
+        CHECK_EQ(upload(0x2311u, 0u, back, sizeof(back), &n), 0u);
+        CHECK_EQ(n, (uint32_t)len);
+        CHECK(memcmp(back, ENC, len) == 0);
+    }
+    /* 100 mm circle: the brief's typical map */
+    len = encode_circle(100.0f);
+    FRAMES = 0;
+    CHECK_EQ(upload_map(ENC, (uint32_t)len, gard_crc32(0u, ENC, len)), 0u);
+    printf("  circle r=100 mm: %u bytes, %d frames, %.1f ms at 1 Mbit/s\n", (unsigned)len, FRAMES,
+           (double)FRAMES * 135.0 / 1000.0);
+    CHECK((double)FRAMES * 0.135 < 1000.0);
+}
+
+static void test_corrupt_upload_keeps_map(void)
+{
+    static gard_map_t ref;
+    static uint16_t idx[82u * 69u];
+    static uint32_t pool[MAP_SLOTS * 32u];
+    size_t len;
+    uint32_t gen = 0u, crc = 0u, v = 0u;
+    setup();
+    circle_map(&ref, idx, sizeof(idx) / 2u, pool, sizeof(pool), 100.0f);
+    CHECK(maps_equal(&MAP, &ref));
+    len = encode_circle(150.0f);
+    CHECK_EQ(rd(0x2300u, 7u, &gen), 0u);
+    CHECK_EQ(rd(0x2300u, 6u, &crc), 0u);
+    /* wrong CRC */
+    CHECK_EQ(upload_map(ENC, (uint32_t)len, gard_crc32(0u, ENC, len) ^ 1u), 0x05040004u);
+    /* a flipped byte: the CRC catches it */
+    crc = gard_crc32(0u, ENC, len);
+    ENC[len / 2u] ^= 0x40u;
+    CHECK_EQ(upload_map(ENC, (uint32_t)len, crc), 0x05040004u);
+    ENC[len / 2u] ^= 0x40u;
+    CHECK_EQ(rd(0x2300u, 6u, &crc), 0u);
+    /* malformed stream with a matching CRC: trailing bytes */
+    ENC[len] = 0x00u;
+    CHECK_EQ(upload_map(ENC, (uint32_t)len + 1u, gard_crc32(0u, ENC, len + 1u)), 0x08000020u);
+    /* wrong format byte */
+    ENC[0] = 0x02u;
+    CHECK_EQ(upload_map(ENC, (uint32_t)len, gard_crc32(0u, ENC, len)), 0x08000020u);
+    ENC[0] = 0x01u;
+    /* oversize: more than the staging buffer */
+    {
+        static uint8_t big[sizeof(UPLOAD) + 8u];
+        memset(big, 0, sizeof(big));
+        CHECK_EQ(download(0x2311u, 0u, big, (uint32_t)sizeof(big)), 0x05040005u);
+        CHECK_EQ(rd(0x2310u, 8u, &v), 0u);
+        CHECK_EQ(v, 0u);
+        CHECK_EQ(wr(0x2310u, 7u, 1u, 1u), 0x05040004u); /* nothing staged */
+    }
+    /* geometry beyond the index capacity */
+    CHECK_EQ(download(0x2311u, 0u, ENC, (uint32_t)len), 0u);
+    CHECK_EQ(wr(0x2310u, 6u, gard_crc32(0u, ENC, len), 4u), 0u);
+    CHECK_EQ(wr(0x2310u, 1u, 4000u, 2u), 0u);
+    CHECK_EQ(wr(0x2310u, 7u, 1u, 1u), 0x05040005u);
+    CHECK_EQ(wr(0x2310u, 1u, MAP_W, 2u), 0u);
+    CHECK_EQ(wr(0x2310u, 7u, 2u, 1u), 0x06090030u);
+    /* nothing of it touched the running map */
+    CHECK(maps_equal(&MAP, &ref));
+    CHECK_EQ(FIELD.valid, 1);
+    CHECK_EQ(rd(0x2300u, 7u, &v), 0u);
+    CHECK_EQ(v, gen);
+    CHECK_EQ(rd(0x2300u, 6u, &v), 0u);
+    CHECK_EQ(v, crc);
+    /* and the good one still goes in */
+    CHECK_EQ(wr(0x2310u, 7u, 1u, 1u), 0u);
+    CHECK(!maps_equal(&MAP, &ref));
+}
+
+static void test_codec_pool_too_small(void)
+{
+    static gard_map_t m;
+    static uint16_t idx[82u * 69u];
+    static uint32_t pool[8u * 32u];
+    size_t len = encode_circle(100.0f);
+    uint32_t mixed = 0u;
+    CHECK_EQ(gard_map_codec_check(ENC, len, MAP_W, MAP_H, &mixed), GARD_FW_OK);
+    CHECK(mixed > 8u);
+    CHECK_EQ(gard_map_init(&m, MAP_W, MAP_H, MAP_RES, 0.0f, 0.0f, idx, sizeof(idx) / 2u, pool,
+                           sizeof(pool)), GARD_OK);
+    CHECK_EQ(gard_map_codec_apply(&m, ENC, len), GARD_FW_ENOMEM);
+    CHECK_EQ(m.grid.used, 0u);
+    CHECK_EQ(gard_map_codec_check(ENC, len, MAP_W, MAP_H - 1u, NULL), GARD_FW_EINVAL);
+    CHECK_EQ(gard_map_codec_check(ENC, len - 1u, MAP_W, MAP_H, NULL), GARD_FW_EINVAL);
+    CHECK_EQ(gard_map_codec_check(NULL, len, MAP_W, MAP_H, NULL), GARD_FW_EINVAL);
+    CHECK_EQ(gard_map_codec_check(ENC, len, 0u, MAP_H, NULL), GARD_FW_ERANGE);
+    CHECK_EQ(gard_crc32(0u, (const uint8_t *)"123456789", 9u), 0xCBF43926u);
+}
+
+static void test_abort_codes(void)
+{
+    uint32_t v = 0u;
+    float before;
+    setup();
+    before = rdf(0x2100u, 5u);
+    CHECK_EQ(wrf(0x2100u, 5u, 0.0f / 0.0f), 0x06090030u);     /* NaN mass */
+    CHECK_EQ(wrf(0x2100u, 1u, 500.0f), 0x06090031u);          /* path speed > max speed */
+    CHECK_EQ(wrf(0x2100u, 5u, 0.0f), 0x06090032u);            /* mass too low */
+    CHECK_NEAR(rdf(0x2100u, 5u), before, 0.0);
+    CHECK_EQ(wr(0x1000u, 0u, 1u, 4u), 0x06010002u);           /* read-only */
+    CHECK_EQ(rd(0x2010u, 0u, &v), 0x06010001u);               /* write-only */
+    CHECK_EQ(rd(0x3000u, 0u, &v), 0x06020000u);               /* no object */
+    CHECK_EQ(rd(0x2100u, 99u, &v), 0x06090011u);              /* no sub-index */
+    CHECK_EQ(wr(0x2100u, 1u, 30u, 2u), 0x06070010u);          /* 2 bytes to a REAL32 */
+    CHECK_EQ(rd(0x1003u, 1u, &v), 0x08000024u);               /* no error recorded */
+    {
+        const uint8_t blk[8] = {0xC0u, 0x11u, 0x23u, 0, 0, 0, 0, 0};  /* block download */
+        const uint8_t seg[8] = {0x00u, 0, 0, 0, 0, 0, 0, 0};          /* segment, no transfer */
+        const uint8_t want[8] = {0x80u, 0x11u, 0x23u, 0x00u, 0x01u, 0x00u, 0x04u, 0x05u};
+        CHECK_EQ(sdo(blk), 1);
+        CHECK(memcmp(R.data, want, 8u) == 0);
+        CHECK_EQ(sdo(seg), 1);
+        CHECK_EQ(abort_code(), 0x05040001u);
+    }
+    {   /* toggle bit error */
+        const uint8_t init[8] = {0x21u, 0x11u, 0x23u, 0x00u, 14u, 0, 0, 0};
+        const uint8_t s1[8] = {0x10u, 1, 2, 3, 4, 5, 6, 7};
+        CHECK_EQ(sdo(init), 1);
+        CHECK_EQ(R.data[0], 0x60u);
+        CHECK_EQ(sdo(s1), 1);
+        CHECK_EQ(abort_code(), 0x05030000u);
+    }
+    {   /* server timeout */
+        const uint8_t init[8] = {0x21u, 0x11u, 0x23u, 0x00u, 14u, 0, 0, 0};
+        int i, seen = 0;
+        CHECK_EQ(sdo(init), 1);
+        for (i = 0; i < 1100; i++) {
+            int k;
+            fake_tx_clear(&F);
+            tick();
+            for (k = 0; k < F.tx_n; k++) {
+                if (F.tx[k].id == 0x590u && F.tx[k].data[0] == 0x80u &&
+                    gard_co_get_u32(&F.tx[k].data[4]) == 0x05040000u) {
+                    seen++;
+                }
+            }
+        }
+        CHECK_EQ(seen, 1);
+    }
+    CHECK_EQ(wr(0x2010u, 0u, 9u, 1u), 0x06090031u);           /* unknown command */
+    CHECK_EQ(wr(0x2010u, 0u, 2u, 1u), 0x08000022u);           /* halt before READY */
+    CHECK_EQ(wr(0x2011u, 0u, 7u, 1u), 0x06090031u);           /* unknown mode */
+    CHECK_EQ(wr(0x2011u, 0u, 2u, 1u), 0x08000022u);           /* mode before homing */
+    CHECK_EQ(wr(0x1017u, 0u, 0u, 2u), 0x06090032u);           /* heartbeat off */
+    CHECK_EQ(wr(0x1003u, 0u, 3u, 1u), 0x06090030u);
+    CHECK_EQ(wr(0x2320u, 1u, 4u, 1u), 0x06090031u);           /* unknown shape */
+    CHECK_EQ(wr(0x2310u, 1u, 0u, 2u), 0x06090032u);           /* width 0 */
+    {
+        uint8_t pts[12] = {0};
+        CHECK_EQ(download(0x2321u, 0u, pts, 12u), 0x06070010u);
+    }
+    {   /* short request */
+        gard_hal_can_frame_t q;
+        uint8_t n = 0u;
+        memset(&q, 0, sizeof(q));
+        q.id = 0x610u;
+        q.dlc = 3u;
+        CHECK_EQ(gard_fw_link_on_frame(&FW, &q, NOW(), &R, &n), 1);
+        CHECK_EQ(n, 1u);
+        CHECK_EQ(abort_code(), 0x05040001u);
+    }
+}
+
+static void test_limits_state_rules(void)
+{
+    uint32_t v = 0u;
+    setup_ready();
+    CHECK_EQ(wrf(0x2100u, 1u, 40.0f), 0u);
+    CHECK_EQ(wrf(0x2200u, 1u, 30.0f), 0u);                   /* READY: accepted */
+    CHECK_NEAR(rdf(0x2200u, 1u), 30.0, 0.0);
+    CHECK_NEAR(rdf(0x2100u, 1u), 30.0, 0.0);                 /* path speed clamped */
+    CHECK_NEAR(CTRL.params.v_max_mm_s, 30.0, 0.0);
+    CHECK_EQ(wrf(0x2200u, 1u, 500.0f), 0x06090031u);         /* beyond the device */
+    CHECK_EQ(wrf(0x2200u, 1u, 0.0f), 0x06090032u);
+    CHECK_EQ(wrf(0x2200u, 2u, 50.0f), 0u);
+    CHECK_NEAR(FW.safety.cfg.force_limit_n[0], 50.0, 0.0);
+    CHECK_EQ(wrf(0x2200u, 5u, 400.0f), 0u);
+    CHECK_EQ(wrf(0x2200u, 3u, 395.0f), 0x06090031u);         /* min within 10 mm of max */
+    CHECK_EQ(wrf(0x2100u, 1u, 31.0f), 0x06090031u);          /* path speed above the max */
+    CHECK_EQ(wrf(0x2012u, 3u, 31.0f), 0x06090031u);          /* move speed above the max */
+    CHECK_EQ(wrf(0x2012u, 1u, 450.0f), 0x06090031u);         /* target beyond the workspace */
+    CHECK_EQ(wrf(0x2012u, 1u, 1.0f), 0x06090032u);
+    CHECK_EQ(wrf(0x2012u, 1u, 120.0f), 0u);
+    CHECK_EQ(wrf(0x2012u, 2u, 90.0f), 0u);
+    CHECK_EQ(wrf(0x2012u, 3u, 20.0f), 0u);
+    CHECK_EQ(wr(0x2012u, 4u, 1u, 1u), 0u);                   /* go: READY -> RUNNING */
+    CHECK_EQ(FW.state, GARD_FW_STATE_RUNNING);
+    /* RUNNING: every clinician limit and the zone are refused, nothing changes */
+    CHECK_EQ(wrf(0x2200u, 1u, 20.0f), 0x08000022u);
+    CHECK_EQ(wrf(0x2200u, 2u, 20.0f), 0x08000022u);
+    CHECK_EQ(wrf(0x2200u, 6u, 300.0f), 0x08000022u);
+    CHECK_EQ(wrf(0x2100u, 14u, 8.0f), 0x08000022u);
+    CHECK_EQ(wr(0x2310u, 7u, 1u, 1u), 0x08000022u);
+    CHECK_NEAR(rdf(0x2200u, 1u), 30.0, 0.0);
+    CHECK_NEAR(rdf(0x2200u, 2u), 50.0, 0.0);
+    CHECK_NEAR(FIELD.zone_mm, 12.0, 0.0);
+    /* mode parameters may be tuned while running, within the limits */
+    CHECK_EQ(wrf(0x2100u, 5u, 5.0f), 0u);
+    CHECK_NEAR(CTRL.params.admittance.mass_kg, 5.0, 0.0);
+    CHECK_EQ(wr(0x2010u, 0u, 2u, 1u), 0u);                   /* halt */
+    CHECK_EQ(FW.state, GARD_FW_STATE_READY);
+    CHECK_EQ(wrf(0x2100u, 14u, 8.0f), 0u);                   /* zone: READY, field rebuilt */
+    CHECK_NEAR(FIELD.zone_mm, 8.0, 0.0);
+    CHECK_EQ(FIELD.valid, 1);
+    CHECK_EQ(wr(0x2011u, 0u, 2u, 1u), 0u);                   /* transparent mode */
+    CHECK_EQ(FW.state, GARD_FW_STATE_RUNNING);
+    CHECK_EQ(rd(0x2011u, 0u, &v), 0u);
+    CHECK_EQ(v & 0xFFu, 2u);
+    CHECK_EQ(wr(0x2011u, 0u, 0u, 1u), 0u);                   /* 0 = halt */
+    CHECK_EQ(FW.state, GARD_FW_STATE_READY);
+}
+
+static void test_map_edit_runtime(void)
+{
+    uint32_t gen0 = 0u, gen1 = 0u;
+    setup_ready();
+    CHECK_EQ(wr(0x2011u, 0u, 2u, 1u), 0u);
+    CHECK_EQ(FW.state, GARD_FW_STATE_RUNNING);
+    CHECK_EQ(gard_map_permitted_at(&MAP, 100.0f, 100.0f), 0);
+    CHECK_EQ(rd(0x2300u, 7u, &gen0), 0u);
+    CHECK_EQ(wr(0x2320u, 1u, 1u, 1u), 0u);
+    CHECK_EQ(wr(0x2320u, 2u, 1u, 1u), 0u);
+    CHECK_EQ(wrf(0x2320u, 3u, 100.0f), 0u);
+    CHECK_EQ(wrf(0x2320u, 4u, 100.0f), 0u);
+    CHECK_EQ(wrf(0x2320u, 5u, 10.0f), 0u);
+    CHECK_EQ(wr(0x2320u, 7u, 1u, 1u), 0u);
+    CHECK_EQ(gard_map_permitted_at(&MAP, 100.0f, 100.0f), 1);
+    CHECK_EQ(rd(0x2300u, 7u, &gen1), 0u);
+    CHECK_EQ(gen1, gen0 + 1u);
+    {   /* the spring field knows: zero extension inside the new disc */
+        float p[2] = {100.0f, 100.0f}, frac = 1.0f, g[2];
+        gard_spring_sample(&FIELD, p, &frac, g);
+        CHECK_NEAR(frac, 0.0, 1e-6);
+    }
+    /* polyline erase */
+    {
+        float pts[4] = {90.0f, 100.0f, 110.0f, 100.0f};
+        CHECK_EQ(download(0x2321u, 0u, (const uint8_t *)pts, 16u), 0u);
+        CHECK_EQ(wr(0x2320u, 1u, 3u, 1u), 0u);
+        CHECK_EQ(wr(0x2320u, 2u, 0u, 1u), 0u);
+        CHECK_EQ(wrf(0x2320u, 5u, 4.0f), 0u);
+        CHECK_EQ(wr(0x2320u, 7u, 1u, 1u), 0u);
+        CHECK_EQ(gard_map_permitted_at(&MAP, 100.0f, 100.0f), 0);
+        CHECK_EQ(gard_map_permitted_at(&MAP, 100.0f, 106.0f), 1);
+    }
+    CHECK_EQ(wrf(0x2320u, 5u, 0.0f / 0.0f), 0x06090030u);
+}
+
+static void test_emcy_tpdo_rpdo(void)
+{
+    int k, emcy = 0, t1 = 0, t4 = 0, reset = 0;
+    uint32_t v = 0u;
+    setup_ready();
+    fake_tx_clear(&F);
+    for (k = 0; k < 1000; k++) {
+        int j;
+        fake_tx_clear(&F);
+        tick();
+        for (j = 0; j < F.tx_n; j++) {
+            t1 += F.tx[j].id == 0x190u;
+            t4 += F.tx[j].id == 0x490u;
+        }
+    }
+    CHECK_EQ(t1, 100);
+    CHECK_EQ(t4, 100);
+    CHECK_EQ(wr(0x2010u, 0u, 5u, 1u), 0u);                   /* estop */
+    fake_tx_clear(&F);
+    tick();
+    for (k = 0; k < F.tx_n; k++) {
+        if (F.tx[k].id == 0x090u) {
+            const uint8_t want[8] = {0x00u, 0x90u, 0x81u, 20u, 0x00u, 0x00u, 0x08u, 0x00u};
+            CHECK(memcmp(F.tx[k].data, want, 8u) == 0);
+            emcy++;
+        }
+        if (F.tx[k].id == 0x490u) {
+            CHECK_EQ(F.tx[k].data[0], (uint8_t)GARD_FW_STATE_PROTECTIVE_STOP);
+            CHECK_EQ(F.tx[k].data[2], 20u);
+        }
+    }
+    CHECK_EQ(emcy, 1);
+    CHECK_EQ(rd(0x1001u, 0u, &v), 0u);
+    CHECK_EQ(v & 0xFFu, 0x81u);
+    CHECK_EQ(rd(0x1003u, 0u, &v), 0u);
+    CHECK_EQ(v & 0xFFu, 1u);
+    CHECK_EQ(rd(0x1003u, 1u, &v), 0u);
+    CHECK_EQ(v, 0x00149000u);
+    CHECK_EQ(wr(0x2010u, 0u, 4u, 1u), 0u);                   /* reset fault */
+    for (k = 0; k < 50; k++) {
+        int j;
+        fake_tx_clear(&F);
+        tick();
+        for (j = 0; j < F.tx_n; j++) {
+            if (F.tx[j].id == 0x090u && F.tx[j].data[0] == 0u && F.tx[j].data[1] == 0u) {
+                reset++;
+            }
+        }
+    }
+    CHECK_EQ(reset, 1);
+    {   /* RPDO2: game target */
+        gard_hal_can_frame_t q;
+        uint8_t n = 0u;
+        float xy[2] = {200.0f, 150.0f};
+        memset(&q, 0, sizeof(q));
+        q.id = 0x310u;
+        q.dlc = 8u;
+        memcpy(q.data, xy, 8u);
+        CHECK_EQ(gard_fw_link_on_frame(&FW, &q, NOW(), &R, &n), 1);
+        CHECK_NEAR(rdf(0x2401u, 1u), 200.0, 0.0);
+        CHECK_NEAR(rdf(0x2401u, 2u), 150.0, 0.0);
+        q.dlc = 4u;
+        CHECK_EQ(gard_fw_link_on_frame(&FW, &q, NOW(), &R, &n), 1);
+        CHECK_EQ(rd(0x2402u, 1u, &v), 0u);
+        CHECK_EQ(v, 1u);
+    }
+    {   /* NMT stop: no TPDOs, no SDO */
+        gard_hal_can_frame_t q;
+        uint8_t n = 0u;
+        memset(&q, 0, sizeof(q));
+        q.id = 0x000u;
+        q.dlc = 2u;
+        q.data[0] = 0x02u;
+        q.data[1] = 0x10u;
+        (void)gard_fw_link_on_frame(&FW, &q, NOW(), &R, &n);
+        CHECK_EQ(FW.link.nmt, 0x04u);
+        fake_tx_clear(&F);
+        for (k = 0; k < 20; k++) {
+            tick();
+        }
+        CHECK_EQ(fake_tx_count_id(&F, 0x190u), 0);
+        q.data[0] = 0x01u;
+        (void)gard_fw_link_on_frame(&FW, &q, NOW(), &R, &n);
+        CHECK_EQ(FW.link.nmt, 0x05u);
+    }
+}
+
+static void test_api_validation(void)
+{
+    setup();
+    CHECK_EQ(gard_fw_attach_core(NULL, &CTRL, &MAP, &FIELD, SCRATCH, sizeof(SCRATCH)), GARD_FW_EINVAL);
+    CHECK_EQ(gard_fw_attach_core(&FW, &CTRL, NULL, &FIELD, SCRATCH, sizeof(SCRATCH)), GARD_FW_EINVAL);
+    CHECK_EQ(gard_fw_attach_core(&FW, &CTRL, &MAP, NULL, SCRATCH, sizeof(SCRATCH)), GARD_FW_EINVAL);
+    CHECK_EQ(gard_fw_attach_core(&FW, &CTRL, &MAP, &FIELD, SCRATCH, 4u), GARD_FW_EINVAL);
+    CHECK_EQ(gard_fw_attach_core(&FW, &CTRL, &MAP, &FIELD, NULL, 4u), GARD_FW_EINVAL);
+    CHECK_EQ(gard_fw_set_upload_buffer(NULL, UPLOAD, 4u), GARD_FW_EINVAL);
+    CHECK_EQ(gard_fw_set_upload_buffer(&FW, NULL, 4u), GARD_FW_EINVAL);
+    CHECK_EQ(gard_fw_link_on_frame(NULL, &R, 0u, &R, NULL), GARD_FW_EINVAL);
+    CHECK_EQ(gard_fw_link_tick(&FW, 0u, NULL, 4u), GARD_FW_EINVAL);
+    CHECK_EQ(gard_sdo_server_on_frame(NULL, &R, 0u, &R), GARD_FW_EINVAL);
+    CHECK_EQ(gard_sdo_server_init(&FW.link.sdo, 0u, 1u, NULL), GARD_FW_EINVAL);
+    CHECK_EQ(gard_fw_attach_core(&FW, NULL, NULL, NULL, NULL, 0u), GARD_FW_OK);
+}
+
+int main(void)
+{
+    RUN(test_expedited_bytes);
+    RUN(test_segmented_string);
+    RUN(test_map_upload_circle);
+    RUN(test_corrupt_upload_keeps_map);
+    RUN(test_codec_pool_too_small);
+    RUN(test_abort_codes);
+    RUN(test_limits_state_rules);
+    RUN(test_map_edit_runtime);
+    RUN(test_emcy_tpdo_rpdo);
+    RUN(test_api_validation);
+    return test_summary("sdo");
+}
