@@ -19,17 +19,23 @@ files of the ELF's objects: the port, gard_fw, gard_core). The call graph comes
 from `arm-none-eabi-objdump -d`: bl/blx <f> are calls, b/b.w/b<cc> <g> to
 another function's entry are tail calls and counted as calls (an upper
 bound: a tail call reuses the caller's frame). Indirect calls (blx rN, and
-bx rN other than a return) may reach any function whose address is taken:
-a 32-bit word equal to its address | 1 in .text (literal pools) or .data;
-the vector table is left out (its handlers are roots, not callees).
+bx rN other than a return) may reach any function whose address is taken
+(a 32-bit word equal to its address | 1 anywhere in .text - literal pools,
+.rodata tables of handlers - or .data; the vector table is left out, its
+handlers are roots), except one that leads back to the caller through
+direct calls: that would be recursion through a callback, which the code
+does not do, and keeping it would invent cycles (indirect_edges_cut).
 Functions without a .su entry (newlib, libgcc) get every push/stmdb,
 vpush and sub sp of their body summed. A root's worst case is its frame plus
 the deepest callee, recursively; recursion is reported and makes the figure
-unbounded. tick_stack_bytes is gard_fw_tick's tree. The whole-stack worst
-case adds, on top of the reset handler's tree (start-up, then main), one exception frame and the tree of each
-interrupt level that can nest: SysTick (the tick), the CAN interrupts, a
-fault handler; each exception frame is 108 bytes (26 words with the FPU's
-lazily stacked context, plus 4 for 8-byte alignment).
+unbounded. tick_stack_bytes is gard_fw_tick's tree. The whole stack: the
+port's main loop polls with interrupts masked (PRIMASK), so an interrupt
+only ever finds main's own frame below it; the worst case is the larger of
+(a) the reset handler's tree (start-up, main, gard_fw_poll) plus a fault
+handler, and (b) main's frame, then SysTick's tree (the tick), a CAN
+interrupt's tree and a fault handler nested on it. Each exception frame is
+108 bytes (26 words with the FPU's lazily stacked context, plus 4 for the
+8-byte alignment).
 """
 from __future__ import annotations
 
@@ -229,10 +235,20 @@ def data_words(elf: str, objdump: str, names: list[str]) -> set[int]:
 BRANCH_RE = re.compile(r"^(bl|blx|b)(eq|ne|cs|hs|cc|lo|mi|pl|vs|vc|hi|ls|ge|lt|gt|le)?(\.[nw])?$")
 
 
+def reachable(start: str, edges: dict[str, set[str]]) -> set[str]:
+    seen, todo = set(), [start]
+    while todo:
+        f = todo.pop()
+        if f not in seen:
+            seen.add(f)
+            todo.extend(edges.get(f, ()))
+    return seen
+
+
 def call_graph(funcs, insns, words):
     by_addr = {a: n for n, a in funcs.items()}
     taken = sorted({by_addr[w - 1] for w in words if w & 1 and (w - 1) in by_addr})
-    edges: dict[str, set[str]] = {}
+    direct: dict[str, set[str]] = {}
     indirect: list[str] = []
     for name, body in insns.items():
         out: set[str] = set()
@@ -248,9 +264,21 @@ def call_graph(funcs, insns, words):
                 via_pointer = True
         if via_pointer:
             indirect.append(name)
-            out |= set(taken)
-        edges[name] = out
-    return edges, taken, sorted(indirect)
+        direct[name] = out
+    # An indirect call in f may reach any address-taken g, except a g that
+    # calls back into f by direct calls (that would be recursion through a
+    # callback, which the code does not do): this removes the cycles that
+    # "any pointer reaches any address-taken function" would invent.
+    reach = {g: reachable(g, direct) for g in taken}
+    edges = {f: set(c) for f, c in direct.items()}
+    cut = 0
+    for f in indirect:
+        for g in taken:
+            if g != f and f not in reach[g]:
+                edges[f].add(g)
+            else:
+                cut += 1
+    return edges, taken, sorted(indirect), cut
 
 
 def worst(root: str, frames: dict[str, int], edges, recursion: list[list[str]]):
@@ -276,8 +304,10 @@ def worst(root: str, frames: dict[str, int], edges, recursion: list[list[str]]):
 def stack_report(elf: str, objdump: str, su_dirs: list[str], reserved: int) -> dict:
     su, dynamic = read_su(su_dirs)
     funcs, insns, words = disassemble(elf, objdump, data_symbols(elf, objdump))
-    words |= data_words(elf, objdump, [".data"])
-    edges, taken, indirect = call_graph(funcs, insns, words)
+    # every aligned word of .text (literal pools, const tables of function
+    # pointers: .rodata is linked into .text) and .data
+    words |= data_words(elf, objdump, [".text", ".data"])
+    edges, taken, indirect, cut = call_graph(funcs, insns, words)
     frames: dict[str, int] = {}
     from_prologue: list[str] = []
     for name in funcs:
@@ -302,18 +332,27 @@ def stack_report(elf: str, objdump: str, su_dirs: list[str], reserved: int) -> d
               "can_tx": tree("CAN1_TX_IRQHandler"), "can_rx0": tree("CAN1_RX0_IRQHandler"),
               "fault": tree("HardFault_Handler")}
     can = max(levels["can_tx"]["bytes"], levels["can_rx0"]["bytes"])
-    total = (levels["reset"]["bytes"] + 3 * EXC_FRAME_FP + levels["systick"]["bytes"] + can +
-             levels["fault"]["bytes"])
+    fault = EXC_FRAME_FP + levels["fault"]["bytes"]
+    # The main loop polls with PRIMASK set, so the tick and the CAN
+    # interrupts only ever find main's own frame below them (at its WFI).
+    main_floor = frames.get("Reset_Handler", 0) + frames.get("main", 0)
+    thread = levels["reset"]["bytes"] + fault
+    interrupts = (main_floor + EXC_FRAME_FP + levels["systick"]["bytes"] + EXC_FRAME_FP + can +
+                  fault)
+    total = max(thread, interrupts)
     return {
         "tick_stack_bytes": tick["bytes"],
         "tick_path": tick["path"],
         "trees": {k: v["bytes"] for k, v in levels.items()},
         "reset_path": levels["reset"]["path"],
         "exception_frame_bytes": EXC_FRAME_FP,
+        "worst_case_thread_bytes": thread,
+        "worst_case_interrupts_bytes": interrupts,
         "worst_case_bytes": total,
         "reserved_bytes": reserved,
         "indirect_callers": indirect,
         "indirect_targets": taken,
+        "indirect_edges_cut": cut,
         "frames_from_disassembly": sorted(from_prologue),
         "dynamic_frames": sorted(set(dynamic)),
         "recursion": recursion,

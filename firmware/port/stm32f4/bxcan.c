@@ -81,6 +81,16 @@ static void tx_pump(void)
     }
 }
 
+/* Bus-off: whatever is queued is stale by the time the controller has
+ * recovered (ABOM), and the firmware is stopping the machine meanwhile
+ * (CAN_BUS_OFF): abort the mailboxes and drop the ring, so that only frames
+ * queued after the recovery go out. Interrupts masked by the caller. */
+static void tx_flush(void)
+{
+    CAN_TSR = CAN_TSR_ABRQ_ALL;
+    s_can.tx_tail = s_can.tx_head;
+}
+
 int32_t gard_port_can_send(void *ctx, const gard_hal_can_frame_t *frame)
 {
     uint32_t saved;
@@ -89,11 +99,11 @@ int32_t gard_port_can_send(void *ctx, const gard_hal_can_frame_t *frame)
     if (frame == NULL || frame->id > 0x7FFu || frame->dlc > GARD_HAL_CAN_MAX_DLC) {
         return GARD_FW_EINVAL;
     }
-    if ((CAN_ESR & CAN_ESR_BOFF) != 0u) {
-        return GARD_FW_EIO;
-    }
     saved = gard_port_irq_save();
-    if (s_can.tx_head - s_can.tx_tail >= GARD_PORT_CAN_TX_RING) {
+    if ((CAN_ESR & CAN_ESR_BOFF) != 0u) {
+        tx_flush();
+        r = GARD_FW_EIO;
+    } else if (s_can.tx_head - s_can.tx_tail >= GARD_PORT_CAN_TX_RING) {
         s_can.stats.tx_full++;
         r = 0;
     } else {
@@ -137,6 +147,9 @@ uint32_t gard_port_can_status(void *ctx)
         st |= GARD_HAL_CAN_ERROR_PASSIVE;
     }
     saved = gard_port_irq_save();
+    if ((st & GARD_HAL_CAN_BUS_OFF) != 0u) {
+        tx_flush();
+    }
     st |= s_can.sticky;
     s_can.sticky = 0u;
     gard_port_irq_restore(saved);

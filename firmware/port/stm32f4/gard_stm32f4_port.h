@@ -121,7 +121,8 @@ void gard_port_can_stats(gard_port_can_stats_t *out);
 /* --- control-core memory (memory.c) -------------------------------------- */
 /* The static buffers of the c_core controller for a 0.25 mm map of the
  * whole 650 x 550 mm workspace (2600 x 2200 cells), its 12 mm spring field
- * at 1 mm cells, the IEVC ring cache and the spring build scratch. */
+ * at 1 mm cells, the IEVC ring cache, the spring build scratch, and the
+ * staging buffer of a map upload over the host link. */
 #define GARD_PORT_MAP_W 2600u
 #define GARD_PORT_MAP_H 2200u
 #define GARD_PORT_MAP_RES_MM 0.25f
@@ -130,6 +131,7 @@ void gard_port_can_stats(gard_port_can_stats_t *out);
 #define GARD_PORT_FIELD_ZONE_MM 12.0f
 #define GARD_PORT_FIELD_SLOTS 40u  /* 8-bit tiles, 1 KB: 38 for the circle */
 #define GARD_PORT_RING_R_MIN 2u
+#define GARD_PORT_UPLOAD_BYTES 8192u /* map upload staging (0x2311): circle ~5 KB */
 #ifndef GARD_PORT_RING_R_MAX
 #define GARD_PORT_RING_R_MAX 16u   /* cells: 4 mm; see docs/firmware.md   */
 #endif
@@ -141,6 +143,8 @@ typedef struct gard_port_core {
     gard_ctrl_t ctrl;
     void *scratch;          /* gard_spring_build/update scratch */
     uint32_t scratch_bytes;
+    void *upload;           /* host-link map upload staging buffer */
+    uint32_t upload_bytes;
 } gard_port_core_t;
 
 /* Empty map (all prohibited), invalid spring field, filled ring cache,

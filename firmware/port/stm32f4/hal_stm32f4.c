@@ -220,11 +220,19 @@ static void port_delay_us(void *ctx, uint32_t us)
 /* --- watchdog ----------------------------------------------------------- */
 
 /* LSI 32 kHz nominal (17..47 kHz over temperature and parts, DS8626) / 4
- * = 125 us per count; 80 counts = 10 ms nominal, 6.8 ms at the fastest LSI:
- * several missed ticks (the supervisor's TICK_MISSED is 2.5 ms) but no
- * more than the drives' own heartbeat consumer (300 ms). */
+ * = 8 counts per ms. The default 10 ms nominal (6.8 ms at the fastest LSI)
+ * tolerates several missed ticks (the supervisor's TICK_MISSED is 2.5 ms)
+ * and opens the relay (reset) long before the drives' own heartbeat
+ * consumer (300 ms) would stop them. Anything that blocks the tick or the
+ * main loop for longer resets the MCU: see docs/firmware.md on map edits. */
+#ifndef GARD_PORT_WATCHDOG_MS
+#define GARD_PORT_WATCHDOG_MS 10u
+#endif
 #define IWDG_PRESCALER_DIV4 0u
-#define IWDG_RELOAD 79u
+#define IWDG_RELOAD (GARD_PORT_WATCHDOG_MS * 8u - 1u)
+#if IWDG_RELOAD > 4095u
+#error "GARD_PORT_WATCHDOG_MS: at most 512 ms with the /4 prescaler"
+#endif
 
 void gard_port_watchdog_start(void)
 {

@@ -65,7 +65,9 @@ int main(void)
     }
     (void)gard_fw_config_default(&cfg);
     if (gard_fw_init(&s_fw, gard_port_hal(), &cfg) != GARD_FW_OK ||
-        gard_fw_attach_core(&s_fw, &core->ctrl) != GARD_FW_OK) {
+        gard_fw_attach_core(&s_fw, &core->ctrl, &core->map, &core->field, core->scratch,
+                            core->scratch_bytes) != GARD_FW_OK ||
+        gard_fw_set_upload_buffer(&s_fw, core->upload, core->upload_bytes) != GARD_FW_OK) {
         gard_port_fatal(GARD_PORT_FATAL_FW_INIT);
     }
 #ifdef GARD_PORT_QEMU_SMOKE

@@ -11,6 +11,8 @@
  *           entries (756 B) + 40 tiles of 1 KB; the circle uses 38
  *   scratch the minimum gard_spring_build/update scratch for that field
  *   rings   the IEVC ring cache, radii 2..GARD_PORT_RING_R_MAX cells
+ *   upload  the host link's staging buffer for an encoded map (0x2311);
+ *           the circle encodes in ~5 KB (docs/device-od.md)
  *
  * These are the port's single instances (file statics); gard_port_memory_init
  * hands them out once.
@@ -53,6 +55,7 @@ static uint32_t s_field_pool[GARD_PORT_FIELD_SLOTS * 1024u / 4u];
 static uint32_t s_scratch[SCRATCH_BYTES / 4u];
 static gard_ring_point_t s_ring_points[RING_POINTS];
 static uint32_t s_ring_start[GARD_PORT_RING_R_MAX - GARD_PORT_RING_R_MIN + 2u];
+static uint32_t s_upload[GARD_PORT_UPLOAD_BYTES / 4u];
 static gard_port_core_t s_core;
 
 gard_fw_status_t gard_port_memory_init(gard_port_core_t **core)
@@ -83,6 +86,8 @@ gard_fw_status_t gard_port_memory_init(gard_port_core_t **core)
     }
     c->scratch = s_scratch;
     c->scratch_bytes = (uint32_t)sizeof s_scratch;
+    c->upload = s_upload;
+    c->upload_bytes = (uint32_t)sizeof s_upload;
     *core = c;
     return GARD_FW_OK;
 }

@@ -254,6 +254,24 @@ static void probe_core(gard_port_core_t *core)
     put_s(") mm");
     flush();
     check(bad == 0u && in_zone > 0u, "controller steps on the map: ok and finite");
+
+    /* a 50 x 50 mm edit with its spring update (DESIGN.md: <= 1 ms): erase
+     * the band where it crosses x = 425 mm */
+    t0 = gard_port_us32();
+    st_map = gard_map_rect(&core->map, 400.0f, 250.0f, 450.0f, 300.0f, 0u, &touched);
+    st_field = gard_spring_update(&core->field, &core->map, &touched, core->scratch,
+                                  core->scratch_bytes);
+    step_us = gard_port_us32() - t0;
+    put_s("50 x 50 mm map edit + spring update: ");
+    put_u(step_us);
+    put_s(" us; map ");
+    put_u(core->map.grid.used);
+    put_s(" tiles, field ");
+    put_u(core->field.grid.used);
+    put_s(" tiles");
+    flush();
+    check(st_map == GARD_OK && st_field == GARD_OK && core->field.valid == 1,
+          "map edit and spring update on the static buffers");
 }
 
 void gard_port_smoke_begin(gard_port_core_t *core, gard_fw_status_t can_init)

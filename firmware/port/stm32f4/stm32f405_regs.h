@@ -122,6 +122,7 @@
 #define CAN_MSR_SLAK (1u << 1)
 #define CAN_TSR GARD_REG(CAN1_BASE + 0x008u)
 #define CAN_TSR_RQCP_ALL ((1u << 0) | (1u << 8) | (1u << 16))
+#define CAN_TSR_ABRQ_ALL ((1u << 7) | (1u << 15) | (1u << 23))
 #define CAN_TSR_TERR_ALL ((1u << 3) | (1u << 11) | (1u << 19))
 #define CAN_TSR_CODE(tsr) (((tsr) >> 24) & 3u)
 #define CAN_TSR_TME_ALL (7u << 26)
