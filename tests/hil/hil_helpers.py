@@ -248,7 +248,7 @@ def assert_within_soft_limits(tel: Tel, what: str = "") -> None:
 
 def assert_protective_stop(dev: HilDevice, tel: Tel, fault: str, t_inject_us: int,
                            label: Optional[str] = None, max_detect_ms: Optional[float] = None,
-                           check_wire: bool = True) -> int:
+                           check_wire: bool = True, soft_limits: bool = True) -> int:
     """``fault`` latched after ``t_inject_us`` (nothing before), and the protective stop on every
     channel (state, targets 0, DRIVE_ENABLE low, controlword quick stop / disable voltage, also on
     the wire unless the test corrupts RPDOs itself) within 2 ticks of the tick that first shows the fault, latched to the end of ``tel``.
@@ -270,13 +270,22 @@ def assert_protective_stop(dev: HilDevice, tel: Tel, fault: str, t_inject_us: in
     latency = ks
     assert latency <= 2, f"protective stop {latency} ticks after detection (limit 2)"
     assert stopped[k + ks:].all(), "the protective stop did not stay latched"
+    # a drive still in Operation Enabled is told quick stop (0x0002), one that left it disable
+    # voltage (0x0000): docs/firmware.md "Safety supervisor"
+    ke = k + ks
+    for ax in (0, 1):
+        want = CW_QUICK_STOP if tel.drive_state[ke, ax] == CIA402["operation_enabled"] else CW_DISABLE_VOLTAGE
+        assert tel.controlword[ke, ax] == want, (
+            f"axis {ax}: controlword {tel.controlword[ke, ax]:#06x} in the stop tick, drive state "
+            f"{CIA402_STATES[tel.drive_state[ke, ax]]}")
     # what the drives were actually told: every RPDO1 that reached the wire after the stop tick
     t_stop = tel.t_us[k + ks]
     if check_wire:
         late = [w for w in dev.wire_rpdo if w[0] > t_stop and w[0] <= tel.t_us[-1]]
         bad = [w for w in late if w[2] not in STOP_CONTROLWORDS or w[3] != 0]
         assert not bad, f"RPDO1 after the stop carried motion: {bad[:4]}"
-    assert_within_soft_limits(tel, fault)
+    if soft_limits:        # active once homed (READY/RUNNING); homing itself goes to the switch at 0
+        assert_within_soft_limits(tel, fault)
     detect_ms = (tel.t_us[k] - t_inject_us) / 1000.0
     if max_detect_ms is not None:
         assert detect_ms <= max_detect_ms, f"{fault} detected {detect_ms} ms after injection (> {max_detect_ms})"
