@@ -1,0 +1,418 @@
+"""``pygard.device``: the PC side of a GARD controller, over CANopen.
+
+The controller is CANopen node 0x10 (docs/device-od.md, firmware/gard.eds). This
+client uses the python ``canopen`` package on any python-can interface — the
+``virtual`` interface for the emulator, socketcan/pcan/... for hardware; the
+code is the same. It configures the device with SDO, uploads and edits maps,
+selects modes, streams the TPDO telemetry into numpy arrays, records sessions
+and turns EMCY frames and SDO aborts into exceptions.
+
+    from pygard.device import GardDevice
+    with GardDevice.connect("virtual", "gard") as dev:
+        dev.wait_state("homing"); dev.home(); dev.wait_state("ready")
+        dev.upload_map(mrm); dev.set_params(path_speed_mm_s=40); dev.run("powered")
+        tel = dev.record(5.0)
+"""
+from __future__ import annotations
+
+import struct
+import threading
+import time
+import zlib
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Callable, Optional
+
+import numpy as np
+
+from .core import MODES, MotionRestrictionMap
+from .errors import GardError, GardInvalidArgument, GardStateError, GardTimeout
+
+NODE_ID = 0x10
+EDS = Path(__file__).resolve().parent.parent / "firmware" / "gard.eds"
+STATES = ["boot", "calibrating", "configuring", "homing", "ready", "running", "protective_stop"]
+FAULTS = ["none", "soft_limit", "overspeed", "overaccel", "following", "force_limit", "force_stale",
+          "force_saturated", "force_sensor", "drive_fault", "drive_comm", "drive_config", "can_tx",
+          "can_bus_off", "limit_switch", "homing", "tick_missed", "tick_overrun", "host_link", "motion",
+          "external"]
+ABORTS = {
+    0x05040001: "command specifier not valid", 0x05040004: "CRC error", 0x05040005: "out of memory",
+    0x06010002: "read-only object", 0x06020000: "object does not exist",
+    0x06070010: "data length does not match", 0x06090011: "sub-index does not exist",
+    0x06090030: "value range exceeded", 0x06090031: "value too high", 0x06090032: "value too low",
+    0x08000020: "data cannot be stored", 0x08000022: "not allowed in the device state",
+    0x08000024: "no data available",
+}
+# 0x2100 mode-parameter sub-indices (REAL32 unless noted), docs/device-od.md
+PARAMS = {"path_speed_mm_s": 1, "path_dir_x": 2, "path_dir_y": 3, "path_centerline": (4, "B"),
+          "mass_kg": 5, "damping_n_s_per_m": 6, "friction_mu": 7, "k_n_per_mm": 8, "c_n_s_per_mm": 9,
+          "lookahead_s": 10, "guide_k_n_per_mm": 11, "guide_c_n_s_per_mm": 12, "guide_lead_mm": 13,
+          "zone_mm": 14, "zone_method": (15, "B"), "recovery_speed_mm_s": 16}
+LIMITS = {"max_speed_mm_s": 1, "max_force_n": 2, "workspace_min_x_mm": 3, "workspace_min_y_mm": 4,
+          "workspace_max_x_mm": 5, "workspace_max_y_mm": 6}
+
+
+class GardDeviceError(GardError):
+    """The device refused a request (SDO abort) or reported a fault (EMCY)."""
+
+    def __init__(self, message, abort_code=None, fault=None):
+        super().__init__(message)
+        self.abort_code = abort_code
+        self.fault = fault
+
+
+def encode_map(mrm: MotionRestrictionMap) -> bytes:
+    """A map in the upload encoding of docs/device-od.md (format 1: per row,
+    the runs of permitted cells as LEB128 gap/length pairs; empty rows grouped)."""
+    mask = mrm.to_mask()
+    out = bytearray([1])
+
+    def varint(v):
+        while True:
+            b = v & 0x7F
+            v >>= 7
+            if v:
+                out.append(b | 0x80)
+            else:
+                out.append(b)
+                return
+
+    empty = 0
+    for row in mask:
+        d = np.diff(np.concatenate(([0], row.view(np.int8), [0])))
+        starts = np.flatnonzero(d == 1)
+        ends = np.flatnonzero(d == -1)
+        if len(starts) == 0:
+            empty += 1
+            continue
+        if empty:
+            varint(0)
+            varint(empty - 1)
+            empty = 0
+        varint(len(starts))
+        prev_end = 0
+        for s, e in zip(starts.tolist(), ends.tolist()):
+            varint(s - prev_end)
+            varint(e - s)
+            prev_end = e
+    if empty:
+        varint(0)
+        varint(empty - 1)
+    return bytes(out)
+
+
+@dataclass
+class Telemetry:
+    """TPDO telemetry as numpy arrays (one row per received TPDO set)."""
+
+    t_s: np.ndarray
+    pos_mm: np.ndarray
+    vel_mm_s: np.ndarray
+    force_n: np.ndarray
+    state: np.ndarray
+    mode: np.ndarray
+    fault: np.ndarray
+    flags: np.ndarray
+
+    def __len__(self):
+        return len(self.t_s)
+
+    def save(self, path) -> None:
+        np.savez_compressed(path, **{k: getattr(self, k) for k in self.__dataclass_fields__})
+
+
+class GardDevice:
+    """A GARD controller on a CANopen network."""
+
+    def __init__(self, network, node_id: int = NODE_ID, eds=EDS, sdo_timeout_s: float = 2.0):
+        import canopen
+
+        self.network = network
+        self.node = canopen.RemoteNode(node_id, str(eds))
+        network.add_node(self.node)
+        self.node.sdo.RESPONSE_TIMEOUT = sdo_timeout_s
+        self.node_id = node_id
+        self._lock = threading.Lock()
+        self._rows: list = []
+        self._latest = {"pos": (np.nan, np.nan), "vel": (np.nan, np.nan), "force": (np.nan, np.nan, np.nan)}
+        self._recording = False
+        self.emcy: list = []
+        self.on_fault: Optional[Callable] = None
+        self._pending_fault = None
+        network.subscribe(0x180 + node_id, self._tpdo1)
+        network.subscribe(0x280 + node_id, self._tpdo2)
+        network.subscribe(0x380 + node_id, self._tpdo3)
+        network.subscribe(0x480 + node_id, self._tpdo4)
+        network.subscribe(0x80 + node_id, self._on_emcy)
+
+    @classmethod
+    def connect(cls, interface: str = "virtual", channel: str = "gard", bitrate: int = 1_000_000, **kw):
+        """Open a python-can bus (any interface) and attach to node 0x10."""
+        import canopen
+
+        net = canopen.Network()
+        net.connect(interface=interface, channel=channel, bitrate=bitrate)
+        dev = cls(net, **kw)
+        dev._owns_network = True
+        return dev
+
+    def close(self) -> None:
+        if getattr(self, "_owns_network", False):
+            self.network.disconnect()
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
+
+    # -- SDO with clear errors ----------------------------------------------------
+    def _sdo(self, fn, index, sub, *args):
+        import canopen
+
+        try:
+            return fn(index, sub, *args)
+        except canopen.SdoAbortedError as e:
+            code = int(e.code)
+            raise GardDeviceError(f"device refused 0x{index:04X}:{sub}: {ABORTS.get(code, 'abort')} "
+                                  f"(0x{code:08X})", abort_code=code) from None
+        except canopen.SdoCommunicationError as e:
+            raise GardTimeout(f"no SDO answer from node 0x{self.node_id:02X} for 0x{index:04X}:{sub} ({e})") from None
+
+    def read(self, index: int, sub: int, fmt: str):
+        data = self._sdo(self.node.sdo.upload, index, sub)
+        return struct.unpack("<" + fmt, data)[0]
+
+    def write(self, index: int, sub: int, fmt: str, value, raise_faults: bool = True) -> None:
+        """SDO download; a fault the device reported (EMCY) since the last
+        command is raised here, after the write, so it is never missed."""
+        self._sdo(self.node.sdo.download, index, sub, struct.pack("<" + fmt, value))
+        if raise_faults:
+            self._raise_pending_fault()
+
+    # -- NMT, state, faults -----------------------------------------------------------
+    def start(self) -> None:
+        """NMT start: telemetry TPDOs and RPDOs on."""
+        self.node.nmt.send_command(0x01)
+
+    @property
+    def state(self) -> str:
+        return STATES[self.read(0x2000, 1, "B")]
+
+    @property
+    def faults(self) -> list[str]:
+        mask = self.read(0x2000, 3, "I")
+        return [FAULTS[i + 1] for i in range(len(FAULTS) - 1) if mask & (1 << i)]
+
+    @property
+    def homed(self) -> bool:
+        return bool(self.read(0x2000, 5, "B"))
+
+    def wait_state(self, *states: str, timeout_s: float = 30.0, poll_s: float = 0.05) -> str:
+        t0 = time.monotonic()
+        while True:
+            s = self.state
+            if s in states:
+                return s
+            if time.monotonic() - t0 > timeout_s:
+                raise GardTimeout(f"device state {s!r} did not become {states} within {timeout_s} s "
+                                  f"(faults: {self.faults or 'none'})")
+            time.sleep(poll_s)
+
+    def _on_emcy(self, can_id, data, timestamp):
+        if len(data) < 4:
+            return
+        code, reg, fault = struct.unpack_from("<HBB", data)
+        self.emcy.append((timestamp, code, reg, fault))
+        if code != 0:
+            name = FAULTS[fault] if fault < len(FAULTS) else f"fault {fault}"
+            self._pending_fault = GardDeviceError(f"device fault: {name} (EMCY 0x{code:04X})", fault=name)
+            if self.on_fault is not None:
+                self.on_fault(name, code)
+
+    def _raise_pending_fault(self):
+        e, self._pending_fault = self._pending_fault, None
+        if e is not None:
+            raise e
+
+    def check_faults(self) -> None:
+        """Raise the last EMCY fault not yet reported (faults are also events: on_fault)."""
+        self._raise_pending_fault()
+
+    # -- commands ------------------------------------------------------------------------
+    def _command(self, code: int, raise_faults: bool = True) -> None:
+        self.write(0x2010, 0, "B", code, raise_faults)
+
+    def home(self):
+        self._command(1)
+
+    def halt(self):
+        self._command(2)
+
+    def tare(self):
+        self._command(3)
+
+    def reset_fault(self):
+        self._pending_fault = None
+        self._command(4, raise_faults=False)
+
+    def estop(self):
+        """Protective stop from the host; the faults it causes are reported
+        by check_faults() / on_fault, not raised here."""
+        self._command(5, raise_faults=False)
+
+    def run(self, mode: str) -> None:
+        if mode not in MODES or mode == "idle":
+            raise GardInvalidArgument(f"unknown mode {mode!r}; modes are {sorted(set(MODES) - {'idle'})}")
+        self.write(0x2011, 0, "B", MODES[mode])
+
+    def move_to(self, x_mm: float, y_mm: float, speed_mm_s: float = 50.0, wait_s: Optional[float] = 30.0) -> None:
+        self.write(0x2012, 1, "f", x_mm)
+        self.write(0x2012, 2, "f", y_mm)
+        self.write(0x2012, 3, "f", speed_mm_s)
+        self.write(0x2012, 4, "B", 1)
+        if wait_s:
+            t0 = time.monotonic()
+            while not (self.read(0x2000, 6, "I") & (1 << 4)):
+                if time.monotonic() - t0 > wait_s:
+                    raise GardTimeout(f"move to ({x_mm}, {y_mm}) not finished within {wait_s} s")
+                time.sleep(0.02)
+
+    def set_params(self, **values) -> None:
+        """Mode parameters (0x2100), e.g. set_params(path_speed_mm_s=40, mass_kg=10)."""
+        # The device refuses a direction of (0, 0) even transiently: write the
+        # non-zero component of a new direction first.
+        order = sorted(values, key=lambda k: (k.startswith("path_dir") and values[k] == 0, k))
+        for name in order:
+            value = values[name]
+            if name not in PARAMS:
+                raise GardInvalidArgument(f"unknown parameter {name!r}; known: {sorted(PARAMS)}")
+            sub = PARAMS[name]
+            sub, fmt = sub if isinstance(sub, tuple) else (sub, "f")
+            self.write(0x2100, sub, fmt, value)
+
+    def get_param(self, name: str):
+        sub = PARAMS[name]
+        sub, fmt = sub if isinstance(sub, tuple) else (sub, "f")
+        return self.read(0x2100, sub, fmt)
+
+    def set_limits(self, **values) -> None:
+        """Clinician limits (0x2200): only outside RUNNING; no command may exceed them."""
+        for name, value in values.items():
+            if name not in LIMITS:
+                raise GardInvalidArgument(f"unknown limit {name!r}; known: {sorted(LIMITS)}")
+            self.write(0x2200, LIMITS[name], "f", value)
+
+    def get_limit(self, name: str) -> float:
+        return self.read(0x2200, LIMITS[name], "f")
+
+    # -- maps ------------------------------------------------------------------------------
+    def upload_map(self, mrm: MotionRestrictionMap, data: Optional[bytes] = None, crc: Optional[int] = None) -> float:
+        """Upload and commit a map; returns the transfer time in seconds. The
+        device keeps its old map on any error (bad CRC, malformed, too big)."""
+        data = encode_map(mrm) if data is None else data
+        self.write(0x2310, 1, "H", mrm.width)
+        self.write(0x2310, 2, "H", mrm.height)
+        self.write(0x2310, 3, "f", mrm.res_mm)
+        self.write(0x2310, 4, "f", mrm.origin_mm[0])
+        self.write(0x2310, 5, "f", mrm.origin_mm[1])
+        t0 = time.monotonic()
+        self._sdo(self.node.sdo.download, 0x2311, 0, data, True)
+        dt = time.monotonic() - t0
+        self.write(0x2310, 6, "I", zlib.crc32(data) if crc is None else crc)
+        self.write(0x2310, 7, "B", 1)
+        return dt
+
+    def map_info(self) -> dict:
+        return {"width": self.read(0x2300, 1, "H"), "height": self.read(0x2300, 2, "H"),
+                "res_mm": self.read(0x2300, 3, "f"), "crc": self.read(0x2300, 6, "I"),
+                "generation": self.read(0x2300, 7, "I")}
+
+    def _edit(self, shape: int, permitted: bool, p) -> None:
+        self.write(0x2320, 1, "B", shape)
+        self.write(0x2320, 2, "B", int(bool(permitted)))
+        for i, v in enumerate(p):
+            self.write(0x2320, 3 + i, "f", v)
+        self.write(0x2320, 7, "B", 1)
+
+    def edit_disc(self, cx_mm, cy_mm, radius_mm, permitted: bool = True) -> None:
+        self._edit(1, permitted, (cx_mm, cy_mm, radius_mm, 0.0))
+
+    def edit_rect(self, x0_mm, y0_mm, x1_mm, y1_mm, permitted: bool = True) -> None:
+        self._edit(2, permitted, (x0_mm, y0_mm, x1_mm, y1_mm))
+
+    def edit_polyline(self, points_mm, width_mm: float, permitted: bool = True) -> None:
+        pts = np.asarray(points_mm, dtype="<f4").reshape(-1, 2)
+        self._sdo(self.node.sdo.download, 0x2321, 0, pts.tobytes(), len(pts) * 8 > 4)
+        self._edit(3, permitted, (0.0, 0.0, width_mm, 0.0))
+
+    # -- run-time inputs (RPDO) --------------------------------------------------------------
+    def send_leading_point(self, x_mm: float, y_mm: float) -> None:
+        self.network.send_message(0x200 + self.node_id, struct.pack("<ff", x_mm, y_mm))
+
+    def send_game_target(self, x_mm: float, y_mm: float) -> None:
+        self.network.send_message(0x300 + self.node_id, struct.pack("<ff", x_mm, y_mm))
+
+    # -- telemetry (TPDO) ----------------------------------------------------------------------
+    def _tpdo1(self, can_id, data, ts):
+        self._latest["pos"] = struct.unpack("<ff", data[:8])
+
+    def _tpdo2(self, can_id, data, ts):
+        self._latest["vel"] = struct.unpack("<ff", data[:8])
+
+    def _tpdo3(self, can_id, data, ts):
+        self._latest["force"] = struct.unpack("<ff", data[:8]) + (0.0,)
+
+    def _tpdo4(self, can_id, data, ts):
+        state, mode, fault, flags = struct.unpack_from("<BBBB", data)
+        if self._recording:
+            with self._lock:
+                self._rows.append((ts, *self._latest["pos"], *self._latest["vel"], *self._latest["force"][:2],
+                                   state, mode, fault, flags))
+        self._latest["status"] = (state, mode, fault, flags)
+
+    @property
+    def position_mm(self) -> tuple:
+        return self._latest["pos"]
+
+    def record(self, seconds: float) -> Telemetry:
+        """Collect the TPDO stream (>= 100 Hz) for ``seconds`` of wall time."""
+        with self._lock:
+            self._rows = []
+        self._recording = True
+        try:
+            time.sleep(seconds)
+        finally:
+            self._recording = False
+        with self._lock:
+            a = np.array(self._rows, dtype=np.float64).reshape(-1, 11)
+        return Telemetry(t_s=a[:, 0], pos_mm=a[:, 1:3], vel_mm_s=a[:, 3:5], force_n=a[:, 5:7],
+                         state=a[:, 7].astype(int), mode=a[:, 8].astype(int), fault=a[:, 9].astype(int),
+                         flags=a[:, 10].astype(int))
+
+
+class EmulatedBench:
+    """The emulated device on a python-can virtual channel, paced against the
+    wall clock so a CANopen master (pygard.device) can drive it like hardware:
+    rig + firmware (pygard.hil) + a python-can bridge + a background clock."""
+
+    def __init__(self, controller, channel: str = "gard", factor: float = 5.0, seed: int = 1, patient=None):
+        from emulator.rig import Rig, RigConfig
+
+        from .hil import EmulatedDevice
+
+        self.rig = Rig(RigConfig(seed=seed), patient=patient, python_can_channel=channel)
+        self.device = EmulatedDevice(self.rig, controller)
+        self.channel = channel
+        self.rig.start_realtime(factor)
+
+    def close(self) -> None:
+        self.rig.stop_realtime()
+        self.device.close()
+        self.rig.close()
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()

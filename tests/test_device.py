@@ -1,0 +1,117 @@
+"""pygard.device on the virtual CAN bus: the PC drives the emulated GARD
+controller (node 0x10) exactly as it would drive the real one, with the
+python canopen package and the EDS kept in the repo."""
+import struct
+import zlib
+
+import numpy as np
+import pytest
+
+from pygard import experiments as E
+from pygard import metrics
+from pygard.core import ControlParams, Controller, MotionRestrictionMap
+from pygard.device import EDS, EmulatedBench, GardDevice, GardDeviceError, encode_map
+
+W, H, RES = 2600, 2200, 0.25
+
+
+def workspace_map(small: MotionRestrictionMap) -> MotionRestrictionMap:
+    """A shape's map placed on the device's full 650 x 550 mm grid."""
+    ox, oy = int(round(small.origin_mm[0] / RES)), int(round(small.origin_mm[1] / RES))
+    mask = np.zeros((H, W), dtype=bool)
+    mask[oy:oy + small.height, ox:ox + small.width] = small.to_mask()
+    return MotionRestrictionMap.from_mask(mask, RES)
+
+
+@pytest.fixture(scope="module")
+def dev():
+    ctrl = Controller(MotionRestrictionMap(W, H, RES), ControlParams(path_speed_mm_s=40))
+    with EmulatedBench(ctrl, channel="gard-test", factor=5.0) as bench:
+        with GardDevice.connect("virtual", "gard-test") as d:
+            d.start()
+            d.wait_state("homing", "ready", timeout_s=20)
+            if not d.homed:
+                d.home()
+            d.wait_state("ready", timeout_s=30)
+            d.bench = bench
+            yield d
+
+
+def test_eds_parses_and_matches_what_the_firmware_answers(dev):
+    import canopen
+
+    od = canopen.import_od(str(EDS), 0x10)
+    ident = od[0x1018]
+    assert dev.read(0x1018, 2, "I") == ident[2].default == 0x47415244
+    assert dev.read(0x1017, 0, "H") == od[0x1017].default
+    for index, sub in ((0x2000, 1), (0x2100, 5), (0x2200, 1), (0x2300, 1)):
+        assert index in od and sub in od[index]
+
+
+def test_upload_run_edit_fault_reset_round_trip(dev):
+    s = E.shape("circle")
+    full = workspace_map(s.mrm)
+    dt = dev.upload_map(full)
+    info = dev.map_info()
+    assert info["crc"] == zlib.crc32(encode_map(full)) and (info["width"], info["height"]) == (W, H)
+    assert len(encode_map(full)) < 8000  # a real trajectory map is a few KB
+    dev.set_params(path_speed_mm_s=40.0, path_dir_x=0.0, path_dir_y=1.0)
+    dev.move_to(*s.start, speed_mm_s=100)
+    dev.run("powered")
+    tel = dev.record(1.5)
+    assert len(tel) > 50 and set(tel.state.tolist()) == {5}
+    assert metrics.distance_outside(s.mrm, tel.pos_mm).mean() <= 0.012
+    # edit mid-run: erase an arc of the circle far from the handle, paint a chord
+    gen = dev.map_info()["generation"]
+    dev.edit_disc(225.0, 275.0, 8.0, permitted=False)
+    assert dev.map_info()["generation"] == gen + 1
+    assert dev.state == "running"
+    # a fault: the host's e-stop -> protective stop, EMCY, exception on the next command
+    dev.estop()
+    dev.wait_state("protective_stop", timeout_s=5)
+    with pytest.raises(GardDeviceError):
+        dev.check_faults()
+    assert "external" in dev.faults
+    dev.record(0.3)  # the stop itself takes a moment
+    p0 = np.array(dev.position_mm)
+    dev.record(0.5)
+    assert np.allclose(dev.position_mm, p0, atol=0.05)  # nothing moves until reset
+    dev.reset_fault()
+    dev.wait_state("ready", timeout_s=10)
+
+
+def test_bad_input_gets_the_documented_abort_and_changes_nothing(dev):
+    dev.wait_state("ready", timeout_s=10)
+    before = dev.map_info()
+    # corrupt upload: wrong CRC -> 0x05040004, map intact
+    s = workspace_map(E.shape("circle").mrm)
+    with pytest.raises(GardDeviceError) as e:
+        dev.upload_map(s, crc=0x12345678)
+    assert e.value.abort_code == 0x05040004 and dev.map_info() == before
+    # malformed stream with a correct CRC -> 0x08000020, map intact
+    junk = bytes([1, 5, 0xFF, 0xFF, 0xFF, 0xFF])
+    with pytest.raises(GardDeviceError) as e:
+        dev.upload_map(s, data=junk, crc=zlib.crc32(junk))
+    assert e.value.abort_code == 0x08000020 and dev.map_info() == before
+    # out-of-range parameters
+    with pytest.raises(GardDeviceError) as e:
+        dev.set_params(mass_kg=-3.0)
+    assert e.value.abort_code in (0x06090030, 0x06090032)
+    with pytest.raises(GardDeviceError) as e:
+        dev.write(0x2011, 0, "B", 9)  # no such mode
+    assert e.value.abort_code == 0x06090031
+    with pytest.raises(GardDeviceError) as e:
+        dev.write(0x2000, 1, "B", 3)  # read-only
+    assert e.value.abort_code == 0x06010002
+    with pytest.raises(GardDeviceError) as e:
+        dev.read(0x2999, 0, "B")
+    assert e.value.abort_code == 0x06020000
+    # no command exceeds the clinician limits
+    limit = dev.get_limit("max_speed_mm_s")
+    with pytest.raises(GardDeviceError) as e:
+        dev.set_params(path_speed_mm_s=limit + 10.0)
+    assert e.value.abort_code == 0x06090031
+    assert dev.get_param("path_speed_mm_s") <= limit
+    dev.set_limits(max_speed_mm_s=100.0)  # allowed in READY
+    assert dev.get_limit("max_speed_mm_s") == pytest.approx(100.0)
+    assert dev.map_info() == before
