@@ -144,6 +144,13 @@ static void put_mm(float v)
     put_u(a % 10u);
 }
 
+/* Durations are virtual time: under -icount, instructions x 8 ns. */
+static void put_us(uint32_t us)
+{
+    put_u(us);
+    put_s(gard_port_smoke_use_wfi() ? " us (host time)" : " us");
+}
+
 static void flush(void)
 {
     s_line.buf[s_line.n++] = '\n';
@@ -201,16 +208,15 @@ static void probe_core(gard_port_core_t *core)
     put_s(" tiles, ");
     put_u((uint32_t)gard_map_bytes_used(&core->map));
     put_s(" B, ");
-    put_u(map_us);
-    put_s(" us");
+    put_us(map_us);
     flush();
     put_s("spring field 12 mm at 1 mm: ");
     put_u(core->field.grid.used);
     put_s("/");
     put_u(core->field.grid.slots);
     put_s(" tiles, ");
-    put_u(field_us);
-    put_s(" us; ring cache r ");
+    put_us(field_us);
+    put_s("; ring cache r ");
     put_u(core->rings.r_min);
     put_s("..");
     put_u(core->rings.r_max);
@@ -244,8 +250,8 @@ static void probe_core(gard_port_core_t *core)
     put_s("AAN soft boundary, ");
     put_u(PROBE_STEPS);
     put_s(" steps: ");
-    put_u(step_us);
-    put_s(" us in all, ");
+    put_us(step_us);
+    put_s(" in all, ");
     put_u(in_zone);
     put_s(" in the zone, end at (");
     put_mm(in.pos_mm[0]);
@@ -263,8 +269,8 @@ static void probe_core(gard_port_core_t *core)
                                   core->scratch_bytes);
     step_us = gard_port_us32() - t0;
     put_s("50 x 50 mm map edit + spring update: ");
-    put_u(step_us);
-    put_s(" us; map ");
+    put_us(step_us);
+    put_s("; map ");
     put_u(core->map.grid.used);
     put_s(" tiles, field ");
     put_u(core->field.grid.used);
@@ -373,7 +379,7 @@ static void report(gard_fw_t *fw)
     }
     check(gard_fw_state(fw) == GARD_FW_STATE_PROTECTIVE_STOP && !fw->drive_enable,
           "absent ADC/CAN hardware stops the device, drive enable off");
-    check(stack_used < gard_port_stack_size(), "stack within its CCM region");
+    check(stack_used < gard_port_stack_size(), "stack high-water mark within its region");
     put_s(s_failures == 0u ? "SMOKE OK" : "SMOKE FAILED: ");
     if (s_failures != 0u) {
         put_u(s_failures);
