@@ -114,7 +114,6 @@ static uint8_t port_gpio_read(void *ctx, uint8_t pin)
 static uint32_t port_gpio_clock_in(void *ctx, uint8_t sclk_pin, uint8_t dout_pin, uint8_t n)
 {
     uint32_t bits = 0u;
-    uint8_t i;
     (void)ctx;
     if (sclk_pin >= (uint8_t)GARD_HAL_PIN_COUNT || !k_pins[sclk_pin].output ||
         dout_pin >= (uint8_t)GARD_HAL_PIN_COUNT || n == 0u || n > 32u) {
@@ -126,7 +125,7 @@ static uint32_t port_gpio_clock_in(void *ctx, uint8_t sclk_pin, uint8_t dout_pin
         const uint32_t clr = set << 16;
         const uint32_t dg = k_pins[dout_pin].gpio;
         const uint8_t db = k_pins[dout_pin].bit;
-        for (i = 0u; i < n; i++) {
+        for (uint8_t i = 0u; i < n; i++) {
             GPIO_BSRR(sg) = set;
             (void)GPIO_ODR(sg);
             pin_settle();
@@ -213,6 +212,8 @@ static void port_delay_us(void *ctx, uint32_t us)
     if (us == 0xFFFFFFFFu) {
         us--;
     }
+    /* elapsed modulo 2^32, correct across a wrap of the counter */
+    // cppcheck-suppress unsignedPositive
     while (TIM_CNT(TIM2_BASE) - start <= us) {
     }
 }

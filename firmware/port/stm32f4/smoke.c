@@ -64,13 +64,13 @@ int gard_port_smoke_use_wfi(void)
     if (s_wfi < 0) {
         static char cmd[96];
         struct {
-            char *buf;
+            // cppcheck-suppress unusedStructMember
+            char *buf; /* read by the host: a semihosting parameter block */
             int len;
         } arg = {cmd, (int)sizeof cmd - 1};
-        int i;
         s_wfi = 0;
         if (semihost(SYS_GET_CMDLINE, &arg) == 0) {
-            for (i = 0; i + 2 < arg.len; i++) {
+            for (int i = 0; i + 2 < arg.len; i++) {
                 if (cmd[i] == 'w' && cmd[i + 1] == 'f' && cmd[i + 2] == 'i') {
                     s_wfi = 1;
                 }

@@ -52,11 +52,13 @@ void Reset_Handler(void)
     __asm__ volatile("dsb\n\tisb" ::: "memory");
     SCB_VTOR = (uint32_t)(uintptr_t)k_vectors;
 
+    /* Linker symbols bound different objects: compare addresses, not
+     * pointers. */
     src = &_sidata;
-    for (dst = &_sdata; dst < &_edata; dst++) {
+    for (dst = &_sdata; (uintptr_t)dst < (uintptr_t)&_edata; dst++) {
         *dst = *src++;
     }
-    for (dst = &_sbss; dst < &_ebss; dst++) {
+    for (dst = &_sbss; (uintptr_t)dst < (uintptr_t)&_ebss; dst++) {
         *dst = 0u;
     }
     /* Paint the stack below the current frame (with a margin) so that
@@ -73,7 +75,7 @@ void Reset_Handler(void)
 uint32_t gard_port_stack_unused(void)
 {
     const volatile uint32_t *p = &_sstack;
-    while (p < &_estack && *p == STACK_PAINT) {
+    while ((uintptr_t)p < (uintptr_t)&_estack && *p == STACK_PAINT) {
         p++;
     }
     return (uint32_t)((uintptr_t)p - (uintptr_t)&_sstack);
