@@ -229,10 +229,6 @@ def boot(dev: HilDevice) -> HilDevice:
     return dev
 
 
-def settle(dev: HilDevice, seconds: float = 0.1) -> None:
-    dev.run_for(seconds)
-
-
 # -- checks shared by the tests ---------------------------------------------------------------
 HOMING_ZERO_TOL_MM = 0.005   # homed zero vs the emulator's true zero (switch scatter 2 um, 1 tick at 2 mm/s)
 LATENCIES: dict = {}         # fault test name -> (detection delay ms after injection, stop latency ticks)

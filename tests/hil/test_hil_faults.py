@@ -332,6 +332,7 @@ def test_adc_fault(moving, fault, name, detect_ms):
     assert_standstill(settled(tel), f.name)
     assert_reset_refused(dev, f"{f.name} persists")
     dev.rig.faults.clear(f)
+    assert_stays_stopped(dev, 0.2, f"{f.name} removed, no reset yet")
     # DOUT shorted low: the 25-SCLK reads every tick made the chip start offset calibrations
     # (26+ clocks per conversion); give it a conversion cycle after the calibration (~103 ms)
     dev.run_for(0.3)
