@@ -28,6 +28,10 @@ if(NOT CMAKE_CROSSCOMPILING)
   endif()
 endif()
 
+if(GARD_FUZZ)
+  add_subdirectory(tests/fuzz)
+endif()
+
 if(GARD_BUILD_TESTS)
   add_library(gard_fw_fake STATIC tests/fake_hal.c tests/test_util.c)
   target_include_directories(gard_fw_fake PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/tests)

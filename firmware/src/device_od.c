@@ -118,8 +118,7 @@ static uint8_t status_flags(const gard_fw_t *fw)
 {
     uint32_t m = fw->motion_flags;
     uint32_t core = m >> GARD_FW_MOTION_CORE_FLAG_SHIFT;
-    uint8_t f = 0u;
-    f = (uint8_t)(f | (gard_fw_homed(fw) ? 1u : 0u));
+    uint8_t f = gard_fw_homed(fw) ? 1u : 0u;
     f = (uint8_t)(f | (((m & GARD_FW_MOTION_FLAG_ARRIVED) != 0u) ? 2u : 0u));
     f = (uint8_t)(f | (((core & (uint32_t)GARD_FLAG_IN_ZONE) != 0u) ? 4u : 0u));
     f = (uint8_t)(f | (((core & ((uint32_t)GARD_FLAG_BLOCKED | (uint32_t)GARD_FLAG_OUTSIDE)) != 0u)
@@ -215,7 +214,6 @@ gard_fw_status_t gard_fw_attach_core(gard_fw_t *fw, gard_ctrl_t *ctrl, gard_map_
 {
     gard_fw_link_t *l;
     gard_fw_status_t st;
-    uint8_t i;
     if (fw == NULL || fw->hal == NULL || (scratch == NULL && scratch_bytes != 0u)) {
         return GARD_FW_EINVAL;
     }
@@ -242,7 +240,7 @@ gard_fw_status_t gard_fw_attach_core(gard_fw_t *fw, gard_ctrl_t *ctrl, gard_map_
     if (ctrl != NULL) {
         l->params = ctrl->params;
         l->max_speed = minf(ctrl->params.v_max_mm_s, dev_speed(fw));
-        for (i = 0u; i < GARD_FW_AXES; i++) {
+        for (uint8_t i = 0u; i < GARD_FW_AXES; i++) {
             l->ws_min[i] = maxf(ctrl->params.workspace_min_mm[i], fw->cfg.safety.soft_min_mm[i]);
             l->ws_max[i] = minf(ctrl->params.workspace_max_mm[i], fw->cfg.safety.soft_max_mm[i]);
         }
@@ -269,6 +267,8 @@ gard_fw_status_t gard_fw_set_upload_buffer(gard_fw_t *fw, void *buf, size_t byte
 
 /* ---- read --------------------------------------------------------------- */
 
+/* ctx stays non-const: it is the gard_sdo_od_t callback signature */
+// cppcheck-suppress constParameter
 uint32_t gard_fw_od_info(void *ctx, uint16_t index, uint8_t sub, gard_sdo_info_t *out)
 {
     uint32_t code;
@@ -1155,7 +1155,7 @@ static void tpdo(const gard_fw_t *fw, uint32_t k, gard_hal_can_frame_t *f)
 int32_t gard_fw_link_tick(gard_fw_t *fw, uint64_t now_us, gard_hal_can_frame_t *out, uint32_t cap)
 {
     gard_fw_link_t *l;
-    uint32_t n = 0u, k, fault;
+    uint32_t n = 0u, fault;
     uint32_t latched;
     if (fw == NULL || out == NULL) {
         return GARD_FW_EINVAL;
@@ -1194,7 +1194,7 @@ int32_t gard_fw_link_tick(gard_fw_t *fw, uint64_t now_us, gard_hal_can_frame_t *
         }
     }
     if (l->nmt == GARD_CO_STATE_OPERATIONAL) {
-        for (k = 0u; k < GARD_FW_LINK_TPDOS && n < cap; k++) {
+        for (uint32_t k = 0u; k < GARD_FW_LINK_TPDOS && n < cap; k++) {
             uint64_t period = (uint64_t)l->event_ms[k] * 1000u;
             if (period == 0u || now_us < l->tpdo_next_us[k]) {
                 continue;

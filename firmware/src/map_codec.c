@@ -138,6 +138,8 @@ static int cls_tile_row(dec_t *d, cls_t *c, uint32_t ty, uint32_t *rows_out)
     uint32_t rows = (d->height - y0 < GARD_TILE) ? d->height - y0 : GARD_TILE;
     memset(c->any, 0, c->tiles_x);
     memset(c->full, 0, c->tiles_x);
+    /* cppcheck 2.10 misjudges rows as < 1 here (it is 1..32). */
+    // cppcheck-suppress knownConditionTrueFalse
     for (r = 0u; r < rows; r++) {
         memset(c->cover, 0, c->tiles_x);
         if (dec_row(d, cls_run, c) != 0) {

@@ -1,0 +1,6 @@
+# libFuzzer harness of the host link (clang only): cmake -DCMAKE_C_COMPILER=clang -DGARD_FUZZ=ON
+add_executable(fuzz_sdo fuzz_sdo.c ../fake_hal.c)
+target_include_directories(fuzz_sdo PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/..)
+target_link_libraries(fuzz_sdo PRIVATE gard_fw)
+target_compile_options(fuzz_sdo PRIVATE -fsanitize=fuzzer,address,undefined -g)
+target_link_options(fuzz_sdo PRIVATE -fsanitize=fuzzer,address,undefined)
