@@ -146,6 +146,7 @@ def run(quick: bool = False, progress=None) -> dict:
         "edit_update_us_max_median": max(v["median"] for v in out["edit_update_us"].values()),
     }
     out["mcu_typical_map_bytes"] = typical_mcu_map()
+    out["target"] = target_figures()
     if progress:
         progress("HIL realtime factor")
     hil = hil_realtime_factor(3.0 if quick else 10.0)
@@ -180,6 +181,39 @@ def main(as_json: bool, quick: bool) -> int:
         for mode, per in res["step_ns"].items():
             print(f"  {mode:12s} " + "  ".join(f"{k}: {v['median']:.0f}/{v['p99']:.0f} ns" for k, v in per.items()))
     return 0
+
+
+def target_figures(build_dir="build/stm32f405") -> dict:
+    """Cortex-M4F figures from the cross build (scripts/target_size.py) and the
+    QEMU smoke run's instruction count (scripts/target_smoke.sh, -icount
+    shift=3: 8 ns per instruction). Absent when the cross build was not made."""
+    import re
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parent.parent
+    elf = root / build_dir / "firmware" / "gard_stm32f405.elf"
+    if not elf.exists():
+        return {"available": False, "why": f"{elf} not built (cmake --preset stm32f405; scripts/target_smoke.sh)"}
+    r = subprocess.run([sys.executable, str(root / "scripts" / "target_size.py"), "--elf", str(elf)],
+                       capture_output=True, text=True, cwd=root)
+    out = {"available": True}
+    if r.returncode in (0, 1) and r.stdout.strip():
+        rep = json.loads(r.stdout)
+        out.update({k: rep[k] for k in ("flash_bytes", "ram_bytes", "ccm_bytes", "ram_total_bytes",
+                                         "tick_stack_bytes")})
+        out["budget_ok"] = rep["ok"]
+    smoke = root / build_dir / "target-smoke.txt"
+    if smoke.exists():
+        m = re.search(r"AAN soft boundary, (\d+) steps: (\d+) us in all", smoke.read_text())
+        if m:
+            steps, us = int(m.group(1)), int(m.group(2))
+            instr = us * 1000 / 8 / steps  # icount shift=3: 8 ns per instruction
+            out["core_step_instructions_mean"] = instr
+            out["core_step_fraction_of_1khz_tick_at_168mhz"] = instr / 168e6 / 1e-3
+    out["tick_instructions_worst"] = None  # not measured yet: needs a per-tick count under QEMU
+    return out
 
 
 def hil_realtime_factor(seconds: float = 10.0, seed: int = 1) -> dict:

@@ -23,9 +23,9 @@ smoke() {
 }
 
 echo "== QEMU netduinoplus2, -icount shift=3 (8 ns per instruction), polling main loop"
-smoke -icount shift=3,sleep=off | tee "$build/target-smoke.txt"
+smoke -icount shift=3,sleep=off 2>&1 | tee "$build/target-smoke.txt"
 echo "== QEMU netduinoplus2, real time, WFI main loop"
-smoke -append wfi | tee -a "$build/target-smoke.txt"
+smoke -append wfi 2>&1 | tee -a "$build/target-smoke.txt"
 
 echo "== size and stack (scripts/target_size.py)"
 python3 scripts/target_size.py --elf "$build/firmware/gard_stm32f405.elf" > "$build/target-size.json" \

@@ -38,6 +38,9 @@ cmake --build build/stm32f405 -j2
 echo "Cortex-M4F object sizes (text data bss):"
 find build/stm32f405 -name '*.a' -exec arm-none-eabi-size -t {} + | tail -n 1
 
+# The STM32F405 port: linked ELF, QEMU boot smoke test, flash/RAM/stack budget.
+bash scripts/target_smoke.sh | tail -n 3
+
 # The core's tests on an emulated STM32F405 (Cortex-M4F, hard float), and the
 # golden vectors of host and target compared bit for bit.
 elf=build/stm32f405/c_core/tests/target/test_core_m4.elf
