@@ -4,3 +4,8 @@ target_include_directories(fuzz_sdo PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/..)
 target_link_libraries(fuzz_sdo PRIVATE gard_fw)
 target_compile_options(fuzz_sdo PRIVATE -fsanitize=fuzzer,address,undefined -g)
 target_link_options(fuzz_sdo PRIVATE -fsanitize=fuzzer,address,undefined)
+
+add_executable(fuzz_cia402 fuzz_cia402.c)
+target_link_libraries(fuzz_cia402 PRIVATE gard_fw)
+target_compile_options(fuzz_cia402 PRIVATE -fsanitize=fuzzer,address,undefined -g)
+target_link_options(fuzz_cia402 PRIVATE -fsanitize=fuzzer,address,undefined)
