@@ -109,3 +109,16 @@ def test_arbitrary_inputs_give_a_finite_bounded_output_or_an_error(p, v):
     out, _ = ievc(m, p, v)
     assert np.all(np.isfinite(out))
     assert np.hypot(*out) <= np.hypot(*np.asarray(v, dtype=np.float32).astype(np.float64)) * 1.0001 + 1e-3
+
+
+@given(st.floats(0.01, 160), st.floats(0, 2 * np.pi), st.floats(20, 40), st.floats(20, 40),
+       st.sampled_from([0.1, 0.25, 1.0]))
+def test_open_space_passes_v_unchanged(speed, angle, x, y, res):
+    """Nothing restricts motion in open space: IEVC is the identity there
+    (aiming at a discrete cell would bend free motion)."""
+    m = MotionRestrictionMap(int(60 / res), int(60 / res), res)
+    m.rect(0, 0, 60, 60)
+    v = (speed * np.cos(angle), speed * np.sin(angle))
+    out, flags = ievc(m, (x, y), v, wall=0.0)
+    assert np.allclose(out, np.asarray(v, dtype=np.float32), rtol=1e-5, atol=1e-5)
+    assert flags == 0

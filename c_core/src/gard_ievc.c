@@ -177,9 +177,11 @@ static uint32_t ring_lower_bound(const gard_ring_point_t *p, uint32_t n, float k
 }
 
 /* The best-aligned permitted candidate with positive alignment, by walking
- * outward from V's direction; returns its index or -1. */
+ * outward from V's direction; returns its index or -1, and in *steps how
+ * many candidates were rejected before it (0: the point nearest V's
+ * direction is permitted). */
 static int32_t walk_forward(const gard_ring_point_t *p, uint32_t n, const gard_view_t *view,
-                            int32_t cx, int32_t cy, float vx, float vy)
+                            int32_t cx, int32_t cy, float vx, float vy, uint32_t *steps_out)
 {
     uint32_t right = ring_lower_bound(p, n, pseudo_angle(vx, vy));
     uint32_t left = right == 0u ? n - 1u : right - 1u;
@@ -192,6 +194,7 @@ static int32_t walk_forward(const gard_ring_point_t *p, uint32_t n, const gard_v
             return -1;
         }
         if (gard_view_permitted(view, cx + p[i].dx, cy + p[i].dy)) {
+            *steps_out = steps;
             return (int32_t)i;
         }
         if (take_right) {
@@ -227,7 +230,9 @@ static uint32_t run_middle(const gard_ring_point_t *p, uint32_t n, const gard_vi
             }
             side[s]++;
         }
-        if (side[s] > CENTERLINE_MAX_RUN) {
+        /* A run longer than a band's, or one that never ends (every point
+         * up to the opposite side is permitted: open space), is an area. */
+        if (side[s] > CENTERLINE_MAX_RUN || side[s] >= n / 2u) {
             return i;
         }
     }
@@ -337,25 +342,37 @@ gard_status_t gard_ievc_step(const gard_ievc_params_t *params, const gard_ring_c
     const gard_ring_point_t *ring = rings->points + rings->start[r - rings->r_min];
     const uint32_t n = rings->start[r - rings->r_min + 1u] - rings->start[r - rings->r_min];
 
-    const int32_t best = walk_forward(ring, n, view, cx, cy, vx, vy);
+    uint32_t steps = 0;
+    const int32_t best = walk_forward(ring, n, view, cx, cy, vx, vy, &steps);
     float dx;
     float dy;
     if (best >= 0) {
         uint32_t target = (uint32_t)best;
         int band = 0;
-        if (params->centerline || params->wall_decel_mm_s2 > 0.0f) {
-            const uint32_t mid = run_middle(ring, n, view, cx, cy, target, &band);
-            /* Keep the middle only while it is still ahead. */
-            if (params->centerline && vx * ring[mid].ux + vy * ring[mid].uy > 0.0f) {
-                target = mid;
-            }
+        const uint32_t mid = run_middle(ring, n, view, cx, cy, target, &band);
+        /* Keep the middle only while it is still ahead. */
+        if (params->centerline && vx * ring[mid].ux + vy * ring[mid].uy > 0.0f) {
+            target = mid;
         }
-        aim(params->variant, &ring[target], cx, cy, fx, fy, &dx, &dy);
-        const float proj = vx * dx + vy * dy;
-        float m = proj > 0.0f ? proj : 0.0f;
-        if (!band && params->wall_decel_mm_s2 > 0.0f && m > 0.0f) {
-            /* Free motion in an area: slow down toward a wall ahead so the
-             * drives can stop before it (the circle only steers). */
+        float m;
+        if (!band && steps == 0u) {
+            /* Open space: nothing restricts V, so V passes unchanged (aiming at
+             * a discrete cell would bend free motion, and the virtual mass's
+             * momentum would carry the bend on: 25 degrees measured). */
+            dx = vx / speed;
+            dy = vy / speed;
+            m = speed;
+        } else {
+            aim(params->variant, &ring[target], cx, cy, fx, fy, &dx, &dy);
+            const float proj = vx * dx + vy * dy;
+            m = proj > 0.0f ? proj : 0.0f;
+        }
+        if (!band && steps == 0u && params->wall_decel_mm_s2 > 0.0f && m > 0.0f) {
+            /* Free motion in open space heading for a wall: slow down so the
+             * drives can still turn or stop before it (the circle, short so
+             * that it steers well, sees the wall too late at speed). Once the
+             * wall restricts (a projection), the output runs along it and
+             * needs no cap: sliding keeps its speed. */
             const float decel = params->wall_decel_mm_s2 * map->inv_res; /* cells/s^2 */
             const float stop = speed * speed / (2.0f * params->wall_decel_mm_s2) * map->inv_res;
             if (stop > 1.0f) {

@@ -252,13 +252,7 @@ def test_guided_passive_hand(device_factory):
 
 
 # --------------------------------------------------------------------------- free motion
-@pytest.mark.xfail(strict=True, reason=(
-    "c_core IEVC 'subcell' variant (the default) bends free motion: in a fully permitted area a "
-    "pure +y push of 6 N (the load cell reads fx ~ 0.0006 N) moves the handle 18.8 deg off the push "
-    "(core-only sim: +y push -> dx 11.7 mm, dy 34.3 mm in 0.3 s; -y push also drifts +x; 0/180 deg "
-    "drift 0.7 deg); the 'paper' variant moves exactly along the push. In HIL AAN soft the 6 N +y "
-    "push ends 30 mm off in x, and this test (HIL, 6 N along +y) moves 15.7 deg off"))
-@pytest.mark.parametrize("direction_deg", [90.0])
+@pytest.mark.parametrize("direction_deg", [90.0, 30.0, 200.0])
 def test_transparent_free_motion_follows_the_push(device_factory, direction_deg):
     m = maps.from_area(lambda X, Y: -np.ones_like(X), E.EXTENT, 1.0)
     ctrl = Controller(m, ControlParams(mass_kg=2.0, friction_mu=0.02))

@@ -35,6 +35,10 @@
  *    V's direction outward, and the first permitted one is the paper's
  *    argmax (D is normalised, so V.D = |V| cos(angle)). Cost is the angular
  *    distance to the best candidate, not the ring size.
+ *  - Open space (the candidate nearest V's direction is permitted and the
+ *    permitted arc around it is an area's, not a band's): V passes
+ *    unchanged. Aiming at a discrete candidate there bent free motion by
+ *    25 degrees (the virtual mass carries each small bend on).
  *  - Candidates exist but none ahead (a wall head-on): output 0, BLOCKED,
  *    exactly the paper's max(maxProj, 0).
  *  - No candidate at all (far outside the permitted area, e.g. after an
