@@ -180,10 +180,10 @@ static uint32_t download(uint16_t idx, uint8_t sub, const uint8_t *data, uint32_
         uint32_t n = (len - off > 7u) ? 7u : len - off;
         uint8_t s[8] = {0};
         bool last = off + n >= len;
-        s[0] = (uint8_t)((t << 4) | ((7u - n) << 1) | (last ? 1u : 0u));
+        s[0] = (uint8_t)(((uint32_t)t << 4) | ((7u - n) << 1) | (last ? 1u : 0u));
         memcpy(&s[1], data + off, n);
         CHECK_EQ(sdo(s), 1);
-        if (R.data[0] != (uint8_t)(0x20u | (t << 4))) {
+        if (R.data[0] != (uint8_t)(0x20u | ((uint32_t)t << 4))) {
             return abort_code();
         }
         off += n;
@@ -208,7 +208,7 @@ static uint32_t upload(uint16_t idx, uint8_t sub, uint8_t *out, uint32_t cap, ui
     while (off < total) {
         uint8_t s[8] = {0};
         uint32_t n;
-        s[0] = (uint8_t)(0x60u | (t << 4));
+        s[0] = (uint8_t)(0x60u | ((uint32_t)t << 4));
         CHECK_EQ(sdo(s), 1);
         if ((R.data[0] & 0xE0u) != 0u) {
             return abort_code();
