@@ -27,7 +27,7 @@ extern "C" {
 #endif
 
 #define GARD_FW_LINK_NODE 0x10u
-#define GARD_FW_LINK_TPDOS 4u
+#define GARD_FW_LINK_TPDOS 5u
 #define GARD_FW_LINK_HISTORY 8u
 #define GARD_FW_LINK_POLY_MAX 64u
 #define GARD_FW_LINK_SDO_TIMEOUT_US 1000000u

@@ -28,13 +28,16 @@ static const char k_name[] = "GARD controller";
 static const char k_hw[] = "emulated";
 static const char k_sw[] = "gard-fw 0.1";
 
-static const uint32_t k_tpdo_cob[GARD_FW_LINK_TPDOS] = {0x190u, 0x290u, 0x390u, 0x490u};
+/* TPDO5 (target velocity) has no predefined COB-ID; 0x1A0 is node 0x20's
+ * TPDO1 in the predefined set, free on a GARD bus (nodes 1, 2, 0x10). */
+static const uint32_t k_tpdo_cob[GARD_FW_LINK_TPDOS] = {0x190u, 0x290u, 0x390u, 0x490u, 0x1A0u};
 static const uint32_t k_tpdo_map[GARD_FW_LINK_TPDOS][5] = {
     {0x25000120u, 0x25000220u, 0u, 0u, 0u},
     {0x25010120u, 0x25010220u, 0u, 0u, 0u},
     {0x25020120u, 0x25020220u, 0u, 0u, 0u},
-    {0x20000108u, 0x20000408u, 0x20000208u, 0x25030008u, 0x20000320u}};
-static const uint8_t k_tpdo_n[GARD_FW_LINK_TPDOS] = {2u, 2u, 2u, 5u};
+    {0x20000108u, 0x20000408u, 0x20000208u, 0x25030008u, 0x20000320u},
+    {0x25040120u, 0x25040220u, 0u, 0u, 0u}};
+static const uint8_t k_tpdo_n[GARD_FW_LINK_TPDOS] = {2u, 2u, 2u, 5u, 2u};
 static const uint32_t k_rpdo_map[2][2] = {{0x24000120u, 0x24000220u}, {0x24010120u, 0x24010220u}};
 
 /* ---- helpers ---------------------------------------------------------- */
@@ -362,7 +365,7 @@ static uint32_t read_value(const gard_fw_t *fw, uint16_t index, uint8_t sub, uin
     case 0x1601u:
         if (sub == 0u) { v[0] = 2u; } else { gard_co_put_u32(v, k_rpdo_map[index - 0x1600u][sub - 1u]); }
         return A_OK;
-    case 0x1800u: case 0x1801u: case 0x1802u: case 0x1803u: {
+    case 0x1800u: case 0x1801u: case 0x1802u: case 0x1803u: case 0x1804u: {
         uint32_t k = (uint32_t)index - 0x1800u;
         if (sub == 0u) { v[0] = 5u; }
         else if (sub == 1u) { gard_co_put_u32(v, k_tpdo_cob[k]); }
@@ -370,7 +373,7 @@ static uint32_t read_value(const gard_fw_t *fw, uint16_t index, uint8_t sub, uin
         else if (sub == 5u) { gard_co_put_u16(v, l->event_ms[k]); }
         return A_OK;
     }
-    case 0x1A00u: case 0x1A01u: case 0x1A02u: case 0x1A03u: {
+    case 0x1A00u: case 0x1A01u: case 0x1A02u: case 0x1A03u: case 0x1A04u: {
         uint32_t k = (uint32_t)index - 0x1A00u;
         if (sub == 0u) { v[0] = k_tpdo_n[k]; } else { gard_co_put_u32(v, k_tpdo_map[k][sub - 1u]); }
         return A_OK;
@@ -457,9 +460,11 @@ static uint32_t read_value(const gard_fw_t *fw, uint16_t index, uint8_t sub, uin
     case 0x2500u:
     case 0x2501u:
     case 0x2502u:
+    case 0x2504u:
         if (sub == 0u) { v[0] = (uint8_t)highest_sub(index); }
         else if (index == 0x2500u) { put_f(v, fw->pos_mm[sub - 1u]); }
         else if (index == 0x2501u) { put_f(v, fw->vel_mm_s[sub - 1u]); }
+        else if (index == 0x2504u) { put_f(v, fw->target_mm_s[sub - 1u]); }
         else { put_f(v, fw->force_n[sub - 1u]); }
         return A_OK;
     case 0x2503u: v[0] = status_flags(fw); return A_OK;
@@ -970,7 +975,7 @@ uint32_t gard_fw_od_write(void *ctx, uint16_t index, uint8_t sub, uint32_t offse
         fw->can.cfg.own_heartbeat_ms = ms;
         return A_OK;
     }
-    case 0x1800u: case 0x1801u: case 0x1802u: case 0x1803u: {
+    case 0x1800u: case 0x1801u: case 0x1802u: case 0x1803u: case 0x1804u: {
         uint16_t ms = gard_co_get_u16(data);
         if (ms > 1000u) {
             return GARD_SDO_ABORT_TOO_HIGH;
@@ -1142,7 +1147,8 @@ static void tpdo(const gard_fw_t *fw, uint32_t k, gard_hal_can_frame_t *f)
     case 0u: put_f(&f->data[0], fw->pos_mm[0]); put_f(&f->data[4], fw->pos_mm[1]); break;
     case 1u: put_f(&f->data[0], fw->vel_mm_s[0]); put_f(&f->data[4], fw->vel_mm_s[1]); break;
     case 2u: put_f(&f->data[0], fw->force_n[0]); put_f(&f->data[4], fw->force_n[1]); break;
-    default:
+    case 4u: put_f(&f->data[0], fw->target_mm_s[0]); put_f(&f->data[4], fw->target_mm_s[1]); break;
+    default: /* 3: status */
         f->data[0] = (uint8_t)fw->state;
         f->data[1] = current_mode(fw);
         f->data[2] = (uint8_t)fw->safety.first;

@@ -60,6 +60,11 @@ static const gard_od_entry_t gard_od_table[] = {
     {0x1803u, 2u, GARD_OD_U8, GARD_OD_RO}, /* Transmission type */
     {0x1803u, 3u, GARD_OD_U16, GARD_OD_RO}, /* Inhibit time */
     {0x1803u, 5u, GARD_OD_U16, GARD_OD_RW}, /* Event timer */
+    {0x1804u, 0u, GARD_OD_U8, GARD_OD_RO}, /* highest sub-index */
+    {0x1804u, 1u, GARD_OD_U32, GARD_OD_RO}, /* COB-ID used by TPDO */
+    {0x1804u, 2u, GARD_OD_U8, GARD_OD_RO}, /* Transmission type */
+    {0x1804u, 3u, GARD_OD_U16, GARD_OD_RO}, /* Inhibit time */
+    {0x1804u, 5u, GARD_OD_U16, GARD_OD_RW}, /* Event timer */
     {0x1A00u, 0u, GARD_OD_U8, GARD_OD_RO}, /* Number of mapped objects */
     {0x1A00u, 1u, GARD_OD_U32, GARD_OD_RO}, /* Mapped object 1 */
     {0x1A00u, 2u, GARD_OD_U32, GARD_OD_RO}, /* Mapped object 2 */
@@ -75,6 +80,9 @@ static const gard_od_entry_t gard_od_table[] = {
     {0x1A03u, 3u, GARD_OD_U32, GARD_OD_RO}, /* Mapped object 3 */
     {0x1A03u, 4u, GARD_OD_U32, GARD_OD_RO}, /* Mapped object 4 */
     {0x1A03u, 5u, GARD_OD_U32, GARD_OD_RO}, /* Mapped object 5 */
+    {0x1A04u, 0u, GARD_OD_U8, GARD_OD_RO}, /* Number of mapped objects */
+    {0x1A04u, 1u, GARD_OD_U32, GARD_OD_RO}, /* Mapped object 1 */
+    {0x1A04u, 2u, GARD_OD_U32, GARD_OD_RO}, /* Mapped object 2 */
     {0x2000u, 0u, GARD_OD_U8, GARD_OD_RO}, /* highest sub-index */
     {0x2000u, 1u, GARD_OD_U8, GARD_OD_RO}, /* State */
     {0x2000u, 2u, GARD_OD_U8, GARD_OD_RO}, /* First fault */
@@ -170,6 +178,9 @@ static const gard_od_entry_t gard_od_table[] = {
     {0x2502u, 2u, GARD_OD_R32, GARD_OD_RO}, /* y */
     {0x2502u, 3u, GARD_OD_R32, GARD_OD_RO}, /* z */
     {0x2503u, 0u, GARD_OD_U8, GARD_OD_RO}, /* Status flags */
+    {0x2504u, 0u, GARD_OD_U8, GARD_OD_RO}, /* highest sub-index */
+    {0x2504u, 1u, GARD_OD_R32, GARD_OD_RO}, /* x */
+    {0x2504u, 2u, GARD_OD_R32, GARD_OD_RO}, /* y */
 };
 
 #endif /* GARD_DEVICE_OD_TABLE_H */

@@ -53,13 +53,15 @@ for k, m in enumerate(RPDO_MAP):
     E.append((0x1600 + k, 0, "Number of mapped objects", U8, "ro", len(m), None, None))
     for s, v in enumerate(m, start=1):
         E.append((0x1600 + k, s, f"Mapped object {s}", U32, "ro", v, None, None))
-for k, cob in enumerate((0x190, 0x290, 0x390, 0x490)):
+# TPDO5 (target velocity) has no slot in the predefined connection set; 0x1A0
+# (node 0x20's TPDO1 there) is free on a GARD bus (drives 1, 2, controller 0x10).
+for k, cob in enumerate((0x190, 0x290, 0x390, 0x490, 0x1A0)):
     rec(0x1800 + k, f"TPDO{k+1} communication parameter",
         [("COB-ID used by TPDO", U32, "ro", cob), ("Transmission type", U8, "ro", 0xFE),
          ("Inhibit time", U16, "ro", 0), None and None or (None, None, None),
          ("Event timer", U16, "rw", 10, 0, 1000)])
 TPDO_MAP = [[0x25000120, 0x25000220], [0x25010120, 0x25010220], [0x25020120, 0x25020220],
-            [0x20000108, 0x20000408, 0x20000208, 0x25030008, 0x20000320]]
+            [0x20000108, 0x20000408, 0x20000208, 0x25030008, 0x20000320], [0x25040120, 0x25040220]]
 for k, m in enumerate(TPDO_MAP):
     E.append((0x1A00 + k, "REC", f"TPDO{k+1} mapping parameter", False, len(m), None, None, None))
     E.append((0x1A00 + k, 0, "Number of mapped objects", U8, "ro", len(m), None, None))
@@ -108,8 +110,10 @@ rec(0x2500, "Position", [("x", R32, "ro", 0.0), ("y", R32, "ro", 0.0)])
 rec(0x2501, "Velocity", [("x", R32, "ro", 0.0), ("y", R32, "ro", 0.0)])
 rec(0x2502, "Force", [("x", R32, "ro", 0.0), ("y", R32, "ro", 0.0), ("z", R32, "ro", 0.0)])
 var(0x2503, "Status flags", U8, "ro", 0)
+rec(0x2504, "Target velocity", [("x", R32, "ro", 0.0), ("y", R32, "ro", 0.0)])
 
 PDO_MAPPABLE = {(0x2500, 1), (0x2500, 2), (0x2501, 1), (0x2501, 2), (0x2502, 1), (0x2502, 2),
+                (0x2504, 1), (0x2504, 2),
                 (0x2000, 1), (0x2000, 2), (0x2000, 3), (0x2000, 4), (0x2503, None),
                 (0x2400, 1), (0x2400, 2), (0x2401, 1), (0x2401, 2)}
 
