@@ -331,11 +331,14 @@ class CanBus:
             self._start()
 
     # -- python-can bridge -----------------------------------------------------
-    def attach_python_can(self, channel: str, poll_us: int = 250) -> "PythonCanBridge":
-        """Mirror this bus onto python-can ``virtual`` channel ``channel`` (both directions)."""
+    def attach_python_can(self, channel: str, poll_us: int = 250,
+                          out_filter: Optional[Callable[[int], bool]] = None) -> "PythonCanBridge":
+        """Mirror this bus onto python-can ``virtual`` channel ``channel`` (both directions).
+        ``out_filter(can_id)`` selects the frames forwarded to python-can (a PC adapter's
+        acceptance filter; default every frame)."""
         if self._bridge is not None:
             raise RuntimeError("a python-can bridge is already attached")
-        self._bridge = PythonCanBridge(self, channel, poll_us)
+        self._bridge = PythonCanBridge(self, channel, poll_us, out_filter)
         return self._bridge
 
     def detach_python_can(self) -> None:
@@ -354,7 +357,8 @@ class PythonCanBridge:
     carry the frames across).
     """
 
-    def __init__(self, bus: CanBus, channel: str, poll_us: int):
+    def __init__(self, bus: CanBus, channel: str, poll_us: int,
+                 out_filter: Optional[Callable[[int], bool]] = None):
         import can  # imported here: the fast path never needs python-can
 
         self._can = can
@@ -364,11 +368,12 @@ class PythonCanBridge:
         self.port = bus.port(f"python-can:{channel}", queue=False, tx_depth=1024)
         self.port.set_catch_all(self._out)
         self.connected = True
+        self.out_filter = out_filter
         self.dropped_remote = 0
         self._poll = bus.clock.call_every(poll_us, self._poll_in)
 
     def _out(self, can_id: int, data: bytes) -> None:
-        if self.connected:
+        if self.connected and (self.out_filter is None or self.out_filter(can_id)):
             self.vbus.send(self._can.Message(arbitration_id=can_id, data=data, is_extended_id=False))
 
     def _poll_in(self) -> None:

@@ -75,7 +75,8 @@ class Rig:
     """The emulated device.  See the module docstring for the HAL it offers."""
 
     def __init__(self, config: Optional[RigConfig] = None, patient: Optional[HandModel] = None,
-                 python_can_channel: Optional[str] = None):
+                 python_can_channel: Optional[str] = None,
+                 python_can_filter: Optional[Callable[[int], bool]] = None):
         self.config = c = config or RigConfig()
         self.seed = c.seed
         self.clock = clock = Clock()
@@ -138,7 +139,8 @@ class Rig:
         self.on_watchdog_reset: Optional[Callable[[], None]] = None
         self._thread: Optional[threading.Thread] = None
         self._stop = threading.Event()
-        self.bridge = self.bus.attach_python_can(python_can_channel) if python_can_channel else None
+        self.bridge = (self.bus.attach_python_can(python_can_channel, out_filter=python_can_filter)
+                       if python_can_channel else None)
 
     # ------------------------------------------------------------- models
     def rng(self, name: str) -> np.random.Generator:

@@ -22,7 +22,7 @@ def _cmd_sim(a) -> int:
 
     from . import scenario
 
-    res = scenario.run(scenario.load(a.scenario), a.out, progress=lambda s: print(s, flush=True))
+    res = scenario.run(scenario.load(a.scenario), a.out, progress=lambda s: print(s, flush=True), via=a.via)
     print(json.dumps({k: v for k, v in res.items() if not k.startswith("_")}, indent=1, default=float))
     return 0
 
@@ -30,7 +30,7 @@ def _cmd_sim(a) -> int:
 def _cmd_report(a) -> int:
     from . import report
 
-    return report.main(a.out, quick=a.quick)
+    return report.main(a.out, quick=a.quick, via=a.via)
 
 
 def _cmd_map(a) -> int:
@@ -52,10 +52,14 @@ def build_parser() -> argparse.ArgumentParser:
     sm = sub.add_parser("sim", help="run one scenario file hardware-in-the-loop; metrics JSON + telemetry NPZ")
     sm.add_argument("scenario", help="scenario file (.toml or .json), see pygard/scenario.py")
     sm.add_argument("-o", "--out", default=None, help="folder for metrics.json and telemetry.npz")
+    sm.add_argument("--via", choices=["hil", "device"], default="hil",
+                    help="hil: drive the firmware directly (default); device: over CANopen")
     sm.set_defaults(func=_cmd_sim)
     rp = sub.add_parser("report", help="the paper's experiments HIL, with a Markdown/PNG report")
     rp.add_argument("-o", "--out", default="out/report", help="report folder")
     rp.add_argument("--quick", action="store_true", help="shorter runs")
+    rp.add_argument("--via", choices=["device", "hil"], default="device",
+                    help="device: over CANopen with pygard.device (default); hil: drive the firmware directly")
     rp.set_defaults(func=_cmd_report)
     from . import mapcli
 

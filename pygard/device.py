@@ -29,6 +29,7 @@ from .core import MODES, MotionRestrictionMap
 from .errors import GardError, GardInvalidArgument, GardStateError, GardTimeout
 
 NODE_ID = 0x10
+TPDO5_COB = 0x1A0  # target velocity; no predefined COB-ID for a 5th TPDO (docs/device-od.md)
 EDS = Path(__file__).resolve().parent.parent / "firmware" / "gard.eds"
 STATES = ["boot", "calibrating", "configuring", "homing", "ready", "running", "protective_stop"]
 FAULTS = ["none", "soft_limit", "overspeed", "overaccel", "following", "force_limit", "force_stale",
@@ -113,6 +114,7 @@ class Telemetry:
     mode: np.ndarray
     fault: np.ndarray
     flags: np.ndarray
+    target_mm_s: np.ndarray  # what the drives were told (TPDO5)
 
     def __len__(self):
         return len(self.t_s)
@@ -134,7 +136,8 @@ class GardDevice:
         self.node_id = node_id
         self._lock = threading.Lock()
         self._rows: list = []
-        self._latest = {"pos": (np.nan, np.nan), "vel": (np.nan, np.nan), "force": (np.nan, np.nan, np.nan)}
+        self._latest = {"pos": (np.nan, np.nan), "vel": (np.nan, np.nan), "force": (np.nan, np.nan, np.nan),
+                        "status": (0, 0, 0, 0)}
         self._recording = False
         self.emcy: list = []
         self.on_fault: Optional[Callable] = None
@@ -143,6 +146,7 @@ class GardDevice:
         network.subscribe(0x280 + node_id, self._tpdo2)
         network.subscribe(0x380 + node_id, self._tpdo3)
         network.subscribe(0x480 + node_id, self._tpdo4)
+        network.subscribe(TPDO5_COB, self._tpdo5)
         network.subscribe(0x80 + node_id, self._on_emcy)
 
     @classmethod
@@ -364,31 +368,42 @@ class GardDevice:
         self._latest["force"] = struct.unpack("<ff", data[:8]) + (0.0,)
 
     def _tpdo4(self, can_id, data, ts):
-        state, mode, fault, flags = struct.unpack_from("<BBBB", data)
+        self._latest["status"] = struct.unpack_from("<BBBB", data)
+
+    def _tpdo5(self, can_id, data, ts):
+        # The last TPDO of a tick's set: one telemetry row per set.
+        target = struct.unpack("<ff", data[:8])
         if self._recording:
             with self._lock:
                 self._rows.append((ts, *self._latest["pos"], *self._latest["vel"], *self._latest["force"][:2],
-                                   state, mode, fault, flags))
-        self._latest["status"] = (state, mode, fault, flags)
+                                   *self._latest["status"], *target))
 
     @property
     def position_mm(self) -> tuple:
         return self._latest["pos"]
 
-    def record(self, seconds: float) -> Telemetry:
-        """Collect the TPDO stream (>= 100 Hz) for ``seconds`` of wall time."""
+    def record(self, seconds: Optional[float] = None, until: Optional[Callable[[], bool]] = None,
+               poll_s: float = 0.02) -> Telemetry:
+        """Collect the TPDO stream (>= 100 Hz) for ``seconds`` of wall time,
+        or until ``until()`` is true (e.g. an emulator's clock has advanced)."""
+        if (seconds is None) == (until is None):
+            raise GardInvalidArgument("record needs exactly one of seconds and until")
         with self._lock:
             self._rows = []
         self._recording = True
         try:
-            time.sleep(seconds)
+            if until is None:
+                time.sleep(seconds)
+            else:
+                while not until():
+                    time.sleep(poll_s)
         finally:
             self._recording = False
         with self._lock:
-            a = np.array(self._rows, dtype=np.float64).reshape(-1, 11)
+            a = np.array(self._rows, dtype=np.float64).reshape(-1, 13)
         return Telemetry(t_s=a[:, 0], pos_mm=a[:, 1:3], vel_mm_s=a[:, 3:5], force_n=a[:, 5:7],
                          state=a[:, 7].astype(int), mode=a[:, 8].astype(int), fault=a[:, 9].astype(int),
-                         flags=a[:, 10].astype(int))
+                         flags=a[:, 10].astype(int), target_mm_s=a[:, 11:13])
 
 
 class EmulatedBench:
@@ -396,12 +411,19 @@ class EmulatedBench:
     wall clock so a CANopen master (pygard.device) can drive it like hardware:
     rig + firmware (pygard.hil) + a python-can bridge + a background clock."""
 
-    def __init__(self, controller, channel: str = "gard", factor: float = 5.0, seed: int = 1, patient=None):
+    def __init__(self, controller, channel: str = "gard", factor: float = 5.0, seed: int = 1, patient=None,
+                 all_frames: bool = False):
         from emulator.rig import Rig, RigConfig
 
         from .hil import EmulatedDevice
 
-        self.rig = Rig(RigConfig(seed=seed), patient=patient, python_can_channel=channel)
+        # Like a PC adapter's acceptance filter: only the controller's frames
+        # (the drives' 7 frames per ms would cost the PC side more than the
+        # whole emulator). all_frames=True forwards everything.
+        ids = {0x080 + NODE_ID, 0x180 + NODE_ID, 0x280 + NODE_ID, 0x380 + NODE_ID, 0x480 + NODE_ID,
+               TPDO5_COB, 0x580 + NODE_ID, 0x700 + NODE_ID}
+        self.rig = Rig(RigConfig(seed=seed), patient=patient, python_can_channel=channel,
+                       python_can_filter=None if all_frames else ids.__contains__)
         self.device = EmulatedDevice(self.rig, controller)
         self.channel = channel
         self.rig.start_realtime(factor)

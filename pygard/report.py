@@ -53,7 +53,7 @@ def _value(res, key):
     return float(res[key])
 
 
-def run_all(out_dir: Path, quick: bool = False, progress=print) -> list:
+def run_all(out_dir: Path, quick: bool = False, progress=print, via: str = "device") -> list:
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     results = {}
@@ -65,8 +65,8 @@ def run_all(out_dir: Path, quick: bool = False, progress=print) -> list:
             sc["duration_s"] = max(2.0, sc["duration_s"] * 0.4)
             if sc.get("patient", {}).get("kind") == "hold":
                 sc["duration_s"] = 28.0  # every hold point is needed
-        progress(f"[{i:2d}/{len(names)}] {name} ({sc['duration_s']:.0f} s emulated)")
-        res = S.run(sc, out_dir / name)
+        progress(f"[{i:2d}/{len(names)}] {name} ({sc['duration_s']:.0f} s emulated, via {via})")
+        res = S.run(sc, out_dir / name, via=via)
         results[name] = res
     rows = []
     for name, what, key, paper, unit, better in ROWS:
@@ -75,7 +75,7 @@ def run_all(out_dir: Path, quick: bool = False, progress=print) -> list:
         rows.append({"scenario": name, "what": what, "ours": ours, "paper": paper, "unit": unit, "ok": ok,
                      "note": NOTES.get(name, "")})
     _plots(results, out_dir)
-    _write(rows, results, out_dir, time.time() - t0)
+    _write(rows, results, out_dir, time.time() - t0, via)
     return rows
 
 
@@ -163,18 +163,23 @@ def _plots(results, out: Path) -> None:
     plt.close(fig)
 
 
-def _write(rows, results, out: Path, seconds: float) -> None:
+def _write(rows, results, out: Path, seconds: float, via: str) -> None:
     summary = {name: {k: v for k, v in res.items() if not k.startswith("_")} for name, res in results.items()}
     (out / "results.json").write_text(json.dumps({"rows": rows, "scenarios": summary}, indent=1, default=float))
     n_ok = sum(r["ok"] for r in rows)
+    how = ("driven over CANopen by pygard.device as a clinician's PC would: map upload, "
+           "parameters, move to the start, mode, and the TPDO telemetry at 100 Hz (positions are "
+           "the firmware's; Table 2 compares the target and the velocity of the same TPDO set, "
+           "one control tick apart)" if via == "device" else
+           "driven directly (pygard.hil), telemetry every tick with the emulator's true positions")
     md = [
         "# GARD: the paper's experiments, hardware-in-the-loop",
         "",
         "Each scenario (`scenarios/*.toml`) ran on the emulated device: the C firmware with the",
         "c_core controller at 1 kHz, two CiA 402 drives on CAN, three pin-level ADS1232s on the",
-        "load cell (80 SPS), home switches and a patient model, in virtual time. Positions are",
-        "the emulator's true axis positions; the metric is the paper's (distance to the",
-        "permitted area when outside it, averaged over every tick).",
+        "load cell (80 SPS), home switches and a patient model, in virtual time, " + how + ".",
+        "The metric is the paper's (distance to the permitted area when outside it, averaged",
+        "over all samples).",
         "",
         table(rows),
         "",
@@ -193,8 +198,8 @@ def _write(rows, results, out: Path, seconds: float) -> None:
     (out / "report.md").write_text("\n".join(md) + "\n")
 
 
-def main(out: str = "out/report", quick: bool = False) -> int:
-    rows = run_all(Path(out), quick=quick, progress=lambda s: print(s, flush=True))
+def main(out: str = "out/report", quick: bool = False, via: str = "device") -> int:
+    rows = run_all(Path(out), quick=quick, progress=lambda s: print(s, flush=True), via=via)
     print()
     print(table(rows))
     n_ok = sum(r["ok"] for r in rows)

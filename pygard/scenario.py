@@ -228,9 +228,16 @@ def make_patient(sc: dict, built: Built, t0_s: float):
     return hand or P.NoHand()
 
 
-def run(sc: dict, out_dir: Optional[Path] = None, progress=None) -> dict:
-    """Run a scenario HIL; returns the metrics (and writes metrics.json +
-    telemetry.npz into out_dir when given)."""
+def run(sc: dict, out_dir: Optional[Path] = None, progress=None, via: str = "hil") -> dict:
+    """Run a scenario; returns the metrics (and writes metrics.json +
+    telemetry.npz into out_dir when given). ``via="hil"`` drives the
+    firmware directly (fast, per-tick telemetry with the emulator's true
+    positions); ``via="device"`` drives it as a PC would, over CANopen with
+    pygard.device on a python-can virtual bus (TPDO telemetry at 100 Hz)."""
+    if via == "device":
+        return run_device(sc, out_dir, progress)
+    if via != "hil":
+        raise GardInvalidArgument(f"via must be 'hil' or 'device', got {via!r}")
     from emulator import faults as F
     from emulator.rig import Rig, RigConfig
 
@@ -267,9 +274,13 @@ def run(sc: dict, out_dir: Optional[Path] = None, progress=None) -> dict:
     return res
 
 
-def evaluate(sc: dict, built: Built, tel, rig) -> dict:
-    """The paper's metrics on a run's telemetry (true positions from the emulator)."""
-    skip = int(float(sc.get("metrics", {}).get("skip_s", 0.0)) * 1000)
+def evaluate(sc: dict, built: Built, tel, rig, lag: int = 1) -> dict:
+    """The paper's metrics on a run's telemetry (HIL: the emulator's true
+    positions per tick; device: the firmware's positions per TPDO set).
+    Velocity MAE compares the target sent with the velocity measured ``lag``
+    telemetry rows later (HIL: the next tick; device: the same TPDO set)."""
+    t = tel.t_s - tel.t_s[0]
+    skip = int(np.searchsorted(t, float(sc.get("metrics", {}).get("skip_s", 0.0))))
     pos = tel.true_pos_mm[skip:]
     out = {"ticks": len(tel), "duration_s": float(sc["duration_s"])}
     d = metrics.distance_outside(built.mrm, pos)
@@ -282,13 +293,121 @@ def evaluate(sc: dict, built: Built, tel, rig) -> dict:
         out["ideal_max_mm"] = float(np.max(di))
     v = tel.vel_mm_s[skip:]
     out["mean_speed_mm_s"] = float(np.mean(np.hypot(*v.T)))
-    ex, ey = metrics.velocity_mae(tel.target_mm_s[skip:-1], tel.vel_mm_s[skip + 1:])
+    n = len(tel.t_s)
+    ex, ey = metrics.velocity_mae(tel.target_mm_s[skip:n - lag], tel.vel_mm_s[skip + lag:])
     out["vel_mae_mm_s"] = [ex, ey]
     out["mean_force_n"] = float(np.mean(np.hypot(*tel.force_n[skip:].T)))
     p = sc.get("patient", {})
     if p.get("kind") == "hold" and built.spring is not None:
         out.update(_hold_points(sc, built, tel))
     return out
+
+
+@dataclass
+class _DeviceTelemetry:
+    """pygard.device telemetry under the names evaluate() reads."""
+
+    t_s: np.ndarray
+    true_pos_mm: np.ndarray
+    vel_mm_s: np.ndarray
+    target_mm_s: np.ndarray
+    force_n: np.ndarray
+    state: np.ndarray
+
+    def __len__(self):
+        return len(self.t_s)
+
+
+DEVICE_GRID = (2600, 2200, 0.25)  # the emulated controller's map: 650 x 550 mm at 0.25 mm
+PARAM_NAMES = {"path_speed_mm_s": "path_speed_mm_s", "mass_kg": "mass_kg",
+               "damping_n_s_per_m": "damping_n_s_per_m", "friction_mu": "friction_mu",
+               "k_n_per_mm": "k_n_per_mm", "c_n_s_per_mm": "c_n_s_per_mm", "lookahead_s": "lookahead_s",
+               "guide_k_n_per_mm": "guide_k_n_per_mm", "guide_c_n_s_per_mm": "guide_c_n_s_per_mm",
+               "guide_lead_mm": "guide_lead_mm", "recovery_speed_mm_s": "recovery_speed_mm_s"}
+
+
+def onto_grid(mrm: MotionRestrictionMap, width: int, height: int, res: float) -> MotionRestrictionMap:
+    """A map resampled at the cell centres of another grid (origin 0, 0)."""
+    xs = (np.arange(width) + 0.5) * res
+    ys = (np.arange(height) + 0.5) * res
+    ox, oy = mrm.origin_mm
+    i = np.floor((xs - ox) / mrm.res_mm).astype(np.int64)
+    j = np.floor((ys - oy) / mrm.res_mm).astype(np.int64)
+    okx = (i >= 0) & (i < mrm.width)
+    oky = (j >= 0) & (j < mrm.height)
+    src = mrm.to_mask()
+    out = np.zeros((height, width), dtype=bool)
+    out[np.ix_(oky, okx)] = src[np.ix_(j[oky], i[okx])]
+    return MotionRestrictionMap.from_mask(out, res)
+
+
+def run_device(sc: dict, out_dir: Optional[Path] = None, progress=None, factor: float = 6.0) -> dict:
+    """A scenario driven over CANopen (pygard.device), as a clinician's PC
+    would: upload the map, set parameters and limits, move to the start, run
+    the mode, stream telemetry. The emulated world (patient, faults) is set
+    up on the rig directly, as the real world would be."""
+    import uuid
+
+    from .device import EmulatedBench, GardDevice
+
+    built = build(sc)
+    w, h, res = DEVICE_GRID
+    dev_map = MotionRestrictionMap(w, h, res)
+    spring = None
+    if "spring" in sc:
+        spring = SpringForceMap(dev_map, float(sc["spring"].get("zone_mm", 12.0)), shift=2,
+                                method=sc["spring"].get("method", "distance"), build=False)
+    else:
+        spring = SpringForceMap(dev_map, 12.0, shift=2, build=False)
+    ctrl = Controller(dev_map, ControlParams(workspace_min_mm=(5.0, 5.0), workspace_max_mm=(645.0, 545.0)),
+                      spring=spring)
+    channel = f"gard-{uuid.uuid4().hex[:8]}"
+    with EmulatedBench(ctrl, channel=channel, factor=factor, seed=int(sc.get("seed", 1))) as bench:
+        rig = bench.rig
+        with GardDevice.connect("virtual", channel) as dev:
+            dev.wait_state("homing", "ready", timeout_s=60)
+            if not dev.homed:
+                dev.home()
+            dev.wait_state("ready", timeout_s=60)
+            boot_s = rig.now_us() / 1e6
+            upload_wall = dev.upload_map(onto_grid(built.mrm, w, h, res))
+            params = built.controller.params
+            for field, name in PARAM_NAMES.items():
+                dev.set_params(**{name: getattr(params, field)})
+            dev.set_params(path_dir_x=params.path_dir[0], path_dir_y=params.path_dir[1],
+                           path_centerline=int(params.path_centerline))
+            if "spring" in sc:
+                dev.set_params(zone_mm=float(sc["spring"].get("zone_mm", 12.0)),
+                               zone_method=0 if sc["spring"].get("method", "distance") == "distance" else 1)
+            dev.move_to(*built.start, speed_mm_s=100.0, wait_s=60.0)
+            t0_us = rig.now_us()
+            rig.set_patient(make_patient(sc, built, t0_us / 1e6))
+            for f in sc.get("faults", []):
+                from emulator import faults as F
+
+                until = f.get("until_s")
+                rig.faults.at(t0_us + int(f["at_s"] * 1e6), getattr(F, f["kind"])(**f.get("args", {})),
+                              None if until is None else t0_us + int(until * 1e6))
+            dev.run(sc["mode"]["name"])
+            if progress:
+                progress(f"{sc['name']}: running {sc['duration_s']} s of {sc['mode']['name']} over CANopen")
+            end_us = t0_us + float(sc["duration_s"]) * 1e6
+            t = dev.record(until=lambda: rig.now_us() >= end_us)
+            final = dev.state
+            faults = dev.faults
+    tel = _DeviceTelemetry(t_s=np.arange(len(t)) * 0.01, true_pos_mm=t.pos_mm, vel_mm_s=t.vel_mm_s,
+                           target_mm_s=t.target_mm_s, force_n=t.force_n, state=t.state)
+    res_ = evaluate(sc, built, tel, None, lag=0)
+    res_.update({"name": sc["name"], "via": "device", "boot_and_home_s": boot_s, "final_state": final,
+                 "faults": faults, "map_upload_wall_s": upload_wall, "telemetry_rows": len(t)})
+    if out_dir is not None:
+        out_dir = Path(out_dir)
+        out_dir.mkdir(parents=True, exist_ok=True)
+        (out_dir / "metrics.json").write_text(json.dumps(res_, indent=1, default=float))
+        t.save(out_dir / "telemetry.npz")
+    res_["_telemetry"] = tel
+    res_["_built"] = built
+    return res_
 
 
 def _hold_points(sc, built, tel) -> dict:

@@ -54,6 +54,16 @@ def test_bad_scenarios_are_rejected_with_the_reason(tmp_path):
         scenario.load(bad)
 
 
+def test_a_scenario_over_canopen_matches_the_direct_run():
+    """The same scenario through pygard.device (CANopen, virtual bus) gives
+    the paper's figures too."""
+    sc = scenario.load(__import__("pathlib").Path(__file__).parent.parent / "scenarios" / "powered_circle.toml")
+    sc["duration_s"] = 3.0
+    dev = scenario.run(sc, via="device")
+    assert dev["via"] == "device" and dev["final_state"] == "running" and dev["telemetry_rows"] > 250
+    assert dev["mae_mm"] <= 0.012 and dev["mean_speed_mm_s"] == pytest.approx(50.0, rel=0.05)
+
+
 def test_every_bundled_scenario_parses():
     from pygard.report import ROWS, SCENARIOS
 
@@ -65,7 +75,7 @@ def test_every_bundled_scenario_parses():
 def test_report_builds_with_the_paper_table(tmp_path):
     from pygard import report
 
-    rows = report.run_all(tmp_path, quick=True, progress=lambda s: None)
+    rows = report.run_all(tmp_path, quick=True, progress=lambda s: None, via="hil")
     assert len(rows) == len(report.ROWS)
     md = (tmp_path / "report.md").read_text()
     assert "| Fig. 6 Powered circle MAE |" in md and "Table 3" in md
