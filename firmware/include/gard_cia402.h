@@ -147,6 +147,8 @@ typedef struct gard_fw_cia402 {
     bool bootup_sent;
     uint8_t own_state;       /* NMT state our heartbeat reports (host link); 0 = operational */
     uint64_t hb_next_us;
+    bool tpdo_any_seen;
+    uint64_t tpdo_any_us;      /* newest TPDO of either drive: our SYNCs get out */
     /* configuration failure (phase FAILED) */
     gard_fw_status_t error;    /* ETIMEOUT (no answer) or EIO (abort, bad node) */
     uint8_t error_node;
@@ -215,8 +217,17 @@ bool gard_fw_cia402_heartbeat_alive(const gard_fw_cia402_t *m, uint8_t axis, uin
 
 /* Communication with drive `axis` is as it must be while running: phase
  * OPERATIONAL, heartbeat alive and "operational", no reboot seen, TPDO1
- * younger than tpdo_timeout_us. false for bad arguments. */
+ * and TPDO2 younger than tpdo_timeout_us. false for bad arguments. */
 bool gard_fw_cia402_comm_ok(const gard_fw_cia402_t *m, uint8_t axis, uint64_t now_us);
+
+/* The drive says (heartbeat) it is operational, phase OPERATIONAL, our
+ * SYNCs get out (some TPDO, of either drive, is younger than
+ * tpdo_timeout_us), but its TPDO1 or TPDO2 is older: a loss that persists
+ * (the drive answers SYNC while operational). false for bad arguments,
+ * another phase, a missing heartbeat, a drive that is not operational
+ * (those the reconfiguration deals with) or no TPDO from anyone (our
+ * transmission fails: CAN_TX / CAN_BUS_OFF). */
+bool gard_fw_cia402_tpdo_stale(const gard_fw_cia402_t *m, uint8_t axis, uint64_t now_us);
 
 #ifdef __cplusplus
 }

@@ -115,6 +115,7 @@ typedef struct gard_fw {
     uint64_t state_us;
     gard_fw_config_phase_t config_phase;
     uint64_t config_phase_us;
+    bool config_reset_sent;  /* CONFIGURING: fault-reset edge to drives in FAULT */
     /* parts */
     gard_fw_ads1232_t adc;
     gard_fw_cia402_t can;
@@ -125,6 +126,7 @@ typedef struct gard_fw {
     /* tick */
     uint32_t tick_count;
     uint64_t last_tick_us;
+    uint64_t sync_us;        /* tick time of the last SYNC sent (0: none)  */
     uint32_t tick_gap_us;
     uint32_t last_duration_us;
     bool in_tick;
@@ -138,6 +140,7 @@ typedef struct gard_fw {
     uint32_t enc_count[GARD_FW_AXES];     /* TPDO1 count of the last velocity */
     int32_t enc_pos[GARD_FW_AXES];
     bool enc_valid[GARD_FW_AXES];
+    uint64_t enc_sync_us[GARD_FW_AXES];   /* SYNC the last TPDO1 answered     */
     bool limit_raw[GARD_FW_AXES];
     bool limit_on[GARD_FW_AXES];
     gard_fw_force_sample_t force[GARD_FW_FORCE_AXES];

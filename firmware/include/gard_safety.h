@@ -75,6 +75,8 @@ typedef struct gard_fw_safety_config {
     uint32_t max_tick_gap_us;        /* tick-to-tick (2 500)                 */
     uint32_t max_tick_duration_us;   /* one tick's run time (800)            */
     uint8_t can_tx_fail_ticks;       /* consecutive ticks with failed sends (3) */
+    uint32_t brake_lag_us;           /* drive velocity lag the braking curve allows for (2 000) */
+    uint8_t late_tick_limit;         /* consecutive gaps > 1.5 periods: TICK_MISSED (3) */
 } gard_fw_safety_config_t;
 
 /* What the device measured this tick. Flags say which groups apply. */
@@ -98,6 +100,8 @@ typedef struct gard_fw_safety_input {
     bool drive_disabled[GARD_FW_AXES];    /* should be enabled but is not     */
     bool drive_comm_ok[GARD_FW_AXES];
     bool drive_alive[GARD_FW_AXES];       /* heartbeat alive                  */
+    bool drive_tpdo_stale[GARD_FW_AXES];  /* operational but TPDOs too old    */
+    bool axis_homed[GARD_FW_AXES];        /* pos_mm is in homed coordinates   */
     uint32_t can_tx_fail_ticks;           /* consecutive ticks with a failure */
     bool can_bus_off;
     uint32_t tick_gap_us;                 /* 0 = not measured (first tick)    */
@@ -118,6 +122,7 @@ typedef struct gard_fw_safety {
     uint8_t overaccel_n[GARD_FW_AXES];
     bool have_prev;
     float prev_drive_vel_mm_s[GARD_FW_AXES];
+    uint8_t late_ticks;   /* consecutive late tick gaps                      */
 } gard_fw_safety_t;
 
 /* Defaults above (contract mechanics: 650 x 550 mm, 160 mm/s, 1600 mm/s^2).
@@ -143,11 +148,19 @@ int32_t gard_fw_safety_latch(gard_fw_safety_t *s, gard_fw_fault_t fault, uint64_
  * (drive fault reset). Clears filters too. EINVAL on NULL. */
 gard_fw_status_t gard_fw_safety_reset(gard_fw_safety_t *s, uint32_t ignore);
 
+/* Highest speed toward a limit `d` mm away that still stops at it with
+ * deceleration `a` after a reaction time `t_s` (the axis runs on at v for
+ * t_s, then brakes): v = -a t + sqrt((a t)^2 + 2 a d), 0 for d <= 0. */
+float gard_fw_safety_stop_speed(float a, float t_s, float d);
+
 /* Limit/clamp one axis command: finite check, speed limit, acceleration
- * ramp from v_prev, then (when homed) the braking curve
- * v <= min(sqrt(2 * stop_decel * d), d / dt) toward each limit (d its
- * distance; the second term keeps one tick from crossing it) and 0 at or
- * beyond it. EINVAL: NULL, axis, non-finite inputs, dt <= 0. */
+ * ramp from v_prev, then (when homed) the braking curve toward each limit
+ * (d its distance, T = dt + brake_lag_us: one tick of RPDO -> SYNC
+ * latency plus the drive's velocity lag):
+ *     v <= min(stop_speed(stop_decel, T, d), d / (4 T)),
+ * 0 at or beyond it. The second term is the final approach, a position
+ * loop of gain 1 / (4 T) around the latency and the lag, which does not
+ * overshoot. EINVAL: NULL, axis, non-finite inputs, dt <= 0. */
 gard_fw_status_t gard_fw_safety_clamp(const gard_fw_safety_t *s, uint8_t axis, float v_req,
                                       float v_prev, float pos_mm, bool homed, float dt_s,
                                       float *v_out);

@@ -266,6 +266,8 @@ int32_t gard_fw_cia402_on_frame(gard_fw_cia402_t *m, const gard_hal_can_frame_t 
         d->tpdo1_seen = true;
         d->tpdo1_us = now_us;
         d->tpdo1_count++;
+        m->tpdo_any_seen = true;
+        m->tpdo_any_us = now_us;
         return 1;
     }
     if ((k = drive_index(m, f->id, GARD_CO_COB_TPDO2)) >= 0) {
@@ -277,6 +279,8 @@ int32_t gard_fw_cia402_on_frame(gard_fw_cia402_t *m, const gard_hal_can_frame_t 
         d->velocity = (int32_t)gard_co_get_u32(&f->data[0]);
         d->tpdo2_seen = true;
         d->tpdo2_us = now_us;
+        m->tpdo_any_seen = true;
+        m->tpdo_any_us = now_us;
         return 1;
     }
     if ((k = drive_index(m, f->id, GARD_CO_COB_HEARTBEAT)) >= 0) {
@@ -362,6 +366,13 @@ bool gard_fw_cia402_heartbeat_alive(const gard_fw_cia402_t *m, uint8_t axis, uin
            (uint32_t)m->cfg.heartbeat_timeout_ms * 1000u;
 }
 
+/* TPDO1 (statusword, position) and TPDO2 (velocity) both younger than the timeout. */
+static bool tpdos_fresh(const gard_fw_cia402_t *m, const gard_fw_cia402_drive_t *d, uint64_t now_us)
+{
+    return d->tpdo1_seen && gard_fw_elapsed_us(now_us, d->tpdo1_us) <= m->cfg.tpdo_timeout_us &&
+           d->tpdo2_seen && gard_fw_elapsed_us(now_us, d->tpdo2_us) <= m->cfg.tpdo_timeout_us;
+}
+
 bool gard_fw_cia402_comm_ok(const gard_fw_cia402_t *m, uint8_t axis, uint64_t now_us)
 {
     const gard_fw_cia402_drive_t *d;
@@ -370,8 +381,19 @@ bool gard_fw_cia402_comm_ok(const gard_fw_cia402_t *m, uint8_t axis, uint64_t no
     }
     d = &m->drive[axis];
     return gard_fw_cia402_heartbeat_alive(m, axis, now_us) &&
-           d->nmt_state == GARD_CO_STATE_OPERATIONAL && !d->rebooted && d->tpdo1_seen &&
-           gard_fw_elapsed_us(now_us, d->tpdo1_us) <= m->cfg.tpdo_timeout_us;
+           d->nmt_state == GARD_CO_STATE_OPERATIONAL && !d->rebooted && tpdos_fresh(m, d, now_us);
+}
+
+bool gard_fw_cia402_tpdo_stale(const gard_fw_cia402_t *m, uint8_t axis, uint64_t now_us)
+{
+    const gard_fw_cia402_drive_t *d;
+    if (m == NULL || axis >= GARD_FW_AXES || m->phase != GARD_FW_CIA402_PHASE_OPERATIONAL) {
+        return false;
+    }
+    d = &m->drive[axis];
+    return m->tpdo_any_seen && gard_fw_elapsed_us(now_us, m->tpdo_any_us) <= m->cfg.tpdo_timeout_us &&
+           gard_fw_cia402_heartbeat_alive(m, axis, now_us) &&
+           d->nmt_state == GARD_CO_STATE_OPERATIONAL && !d->rebooted && !tpdos_fresh(m, d, now_us);
 }
 
 static void config_fail(gard_fw_cia402_t *m, const gard_fw_cia402_drive_t *d,
@@ -488,7 +510,7 @@ int32_t gard_fw_cia402_process(gard_fw_cia402_t *m, uint64_t now_us,
         for (i = 0u; i < GARD_FW_AXES; i++) {
             const gard_fw_cia402_drive_t *d = &m->drive[i];
             all = all && d->hb_seen && d->nmt_state == GARD_CO_STATE_OPERATIONAL &&
-                  d->tpdo1_seen;
+                  d->tpdo1_seen && d->tpdo2_seen;
         }
         if (all) {
             m->phase = GARD_FW_CIA402_PHASE_OPERATIONAL;
@@ -496,7 +518,8 @@ int32_t gard_fw_cia402_process(gard_fw_cia402_t *m, uint64_t now_us,
         } else if (gard_fw_elapsed_us(now_us, m->phase_us) > m->cfg.start_timeout_us) {
             for (i = 0u; i < GARD_FW_AXES; i++) {
                 const gard_fw_cia402_drive_t *d = &m->drive[i];
-                if (!(d->hb_seen && d->nmt_state == GARD_CO_STATE_OPERATIONAL && d->tpdo1_seen)) {
+                if (!(d->hb_seen && d->nmt_state == GARD_CO_STATE_OPERATIONAL && d->tpdo1_seen &&
+                      d->tpdo2_seen)) {
                     config_fail(m, d, GARD_FW_ETIMEOUT, 0u);
                 }
             }

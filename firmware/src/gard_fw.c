@@ -215,13 +215,25 @@ static void measure(gard_fw_t *fw, uint64_t now_us)
         fw->pos_mm[i] = fw->homing[i].homed ? fw->raw_mm[i] - fw->homing[i].zero_raw_mm
                                             : fw->raw_mm[i];
         fw->vel_mm_s[i] = a->direction * (float)d->velocity / a->counts_per_mm;
-        /* encoder velocity over the TPDOs received since the last tick; a
-         * TPDO that came late counts as two periods, not as a speed jump */
+        /* encoder velocity: the newest TPDO1 answers the last SYNC we sent
+         * (the drives sample at SYNC), so the position difference spans the
+         * real time between that SYNC and the one the previous velocity's
+         * TPDO1 answered: a TPDO that came late, a lost one or a late tick
+         * is a longer interval, not a speed jump. Without SYNC times (the
+         * first TPDOs) n TPDOs count as n nominal periods. */
         if (d->tpdo1_seen) {
             if (fw->enc_valid[i] && d->tpdo1_count != fw->enc_count[i]) {
                 uint32_t n = d->tpdo1_count - fw->enc_count[i];
+                float span = (float)n * dt;
+                if (fw->sync_us != 0u && fw->enc_sync_us[i] != 0u &&
+                    fw->sync_us > fw->enc_sync_us[i]) {
+                    span = (float)gard_fw_elapsed_us(fw->sync_us, fw->enc_sync_us[i]) * 1.0e-6f;
+                }
                 fw->enc_vel_mm_s[i] = a->direction * (float)(d->position - fw->enc_pos[i]) /
-                                      a->counts_per_mm / ((float)n * dt);
+                                      a->counts_per_mm / span;
+            }
+            if (!fw->enc_valid[i] || d->tpdo1_count != fw->enc_count[i]) {
+                fw->enc_sync_us[i] = fw->sync_us;
             }
             fw->enc_valid[i] = true;
             fw->enc_count[i] = d->tpdo1_count;
@@ -245,6 +257,19 @@ static void measure(gard_fw_t *fw, uint64_t now_us)
             fw->force_n[i] = 0.0f;
         }
     }
+}
+
+/* CONFIGURING gives a drive found in FAULT (one that lost communication
+ * comes back faulted: it consumed no heartbeat) one fault-reset edge once
+ * the relay has settled; it is a DRIVE_FAULT only if it is still in FAULT
+ * reset_timeout_us after that. */
+static bool config_resets_drive(const gard_fw_t *fw, uint64_t now_us)
+{
+    if (fw->state != GARD_FW_STATE_CONFIGURING) {
+        return false;
+    }
+    return fw->config_phase != GARD_FW_CONFIG_ENABLING ||
+           gard_fw_elapsed_us(now_us, fw->config_phase_us) <= fw->cfg.reset_timeout_us;
 }
 
 static void supervise(gard_fw_t *fw, uint64_t now_us)
@@ -274,6 +299,11 @@ static void supervise(gard_fw_t *fw, uint64_t now_us)
                                st != GARD_FW_CIA402_OPERATION_ENABLED;
         in.drive_comm_ok[i] = gard_fw_cia402_comm_ok(&fw->can, i, now_us);
         in.drive_alive[i] = gard_fw_cia402_heartbeat_alive(&fw->can, i, now_us);
+        in.drive_tpdo_stale[i] = gard_fw_cia402_tpdo_stale(&fw->can, i, now_us);
+        in.axis_homed[i] = fw->homing[i].homed;
+        if (in.drive_fault_state[i] && config_resets_drive(fw, now_us)) {
+            in.drive_fault[i] = false; /* CONFIGURING fault-resets it first */
+        }
     }
     for (i = 0u; i < GARD_FW_FORCE_AXES; i++) {
         in.force_n[i] = fw->force_n[i];
@@ -308,6 +338,7 @@ static void start_configuring(gard_fw_t *fw, uint64_t now_us)
     }
     fw->config_phase = GARD_FW_CONFIG_MASTER;
     fw->config_phase_us = now_us;
+    fw->config_reset_sent = false;
     go(fw, GARD_FW_STATE_CONFIGURING, now_us);
 }
 
@@ -324,7 +355,7 @@ static void finish_reset(gard_fw_t *fw, uint32_t latched, uint64_t now_us)
     gard_fw_ads1232_phase_t adc_phase = gard_fw_ads1232_phase(&fw->adc);
     bool recal = (latched & BIT(GARD_FW_FAULT_FORCE_SENSOR)) != 0u ||
                  (adc_phase != GARD_FW_ADS1232_READY && adc_phase != GARD_FW_ADS1232_TARE);
-    bool reconf = (latched & RECONFIGURE_FAULTS) != 0u ||
+    bool reconf = fw->need_reconfigure || (latched & RECONFIGURE_FAULTS) != 0u ||
                   fw->can.phase != GARD_FW_CIA402_PHASE_OPERATIONAL;
     uint8_t i;
     if (reconf || (latched & REHOME_FAULTS) != 0u) {
@@ -391,6 +422,14 @@ static void step_state(gard_fw_t *fw, uint64_t now_us, float v_req[GARD_FW_AXES]
             }
             fw->config_phase = GARD_FW_CONFIG_ENABLING;
             fw->config_phase_us = now_us;
+        }
+        if (!fw->config_reset_sent) {
+            for (i = 0u; i < GARD_FW_AXES; i++) {
+                if (drive_faulted(fw, i)) {
+                    (void)gard_fw_cia402_fault_reset(&fw->can, i);
+                }
+            }
+            fw->config_reset_sent = true;
         }
         *req = GARD_FW_DRIVE_ENABLE;
         if (gard_fw_cia402_state(&fw->can, 0u) == GARD_FW_CIA402_OPERATION_ENABLED &&
@@ -598,6 +637,7 @@ gard_fw_status_t gard_fw_tick(gard_fw_t *fw)
     for (k = 0; k < n; k++) {
         send_frame(fw, &frames[k]);
     }
+    fw->sync_us = now; /* every process() call ends with a SYNC */
     n = gard_fw_link_tick(fw, now, frames, GARD_FW_CIA402_MAX_FRAMES);
     for (k = 0; k < n; k++) {
         send_frame(fw, &frames[k]);
@@ -760,6 +800,7 @@ gard_fw_status_t gard_fw_reset_fault(gard_fw_t *fw)
 {
     uint64_t now;
     bool drive_reset = false;
+    bool fresh = true;
     uint8_t i;
     if (fw == NULL || fw->hal == NULL) {
         return GARD_FW_EINVAL;
@@ -776,9 +817,26 @@ gard_fw_status_t gard_fw_reset_fault(gard_fw_t *fw)
         return GARD_FW_ESTATE;
     }
     now = fw->hal->now_us(fw->hal->ctx);
+    /* The statuswords decide a pending drive reset only while they are
+     * fresh. A drive that lost communication (or a master that is not
+     * operational) is configured again, and CONFIGURING fault-resets a
+     * drive it then finds in FAULT: its last statusword is stale, and
+     * without RPDOs no fault-reset edge could be sent from here. */
     for (i = 0u; i < GARD_FW_AXES; i++) {
         (void)gard_fw_cia402_clear_emcy(&fw->can, i);
         drive_reset = drive_reset || drive_faulted(fw, i);
+        fresh = fresh && gard_fw_cia402_comm_ok(&fw->can, i, now);
+    }
+    if (!fresh) {
+        uint32_t latched = fw->safety.latched;
+        if (gard_fw_safety_reset(&fw->safety, BIT(GARD_FW_FAULT_DRIVE_FAULT)) != GARD_FW_OK) {
+            fw->last_reset = GARD_FW_ESTATE;
+            fw->reset_refused = fw->safety.persisting;
+            return GARD_FW_ESTATE;
+        }
+        fw->need_reconfigure = true;
+        finish_reset(fw, latched, now);
+        return GARD_FW_OK;
     }
     if (drive_reset) {
         fw->reset_pending = true;

@@ -38,6 +38,8 @@ gard_fw_status_t gard_fw_safety_config_default(gard_fw_safety_config_t *cfg)
     cfg->max_tick_gap_us = 2500u;
     cfg->max_tick_duration_us = 800u;
     cfg->can_tx_fail_ticks = 3u;
+    cfg->brake_lag_us = 2000u;
+    cfg->late_tick_limit = 3u;
     return GARD_FW_OK;
 }
 
@@ -56,7 +58,8 @@ gard_fw_status_t gard_fw_safety_init(gard_fw_safety_t *s, const gard_fw_safety_c
         cfg->following_time_us == 0u || !pos(cfg->standstill_mm_s) ||
         !pos(cfg->force_release_frac) || cfg->force_release_frac > 1.0f ||
         cfg->force_stale_us == 0u || cfg->max_tick_gap_us <= cfg->tick_period_us ||
-        cfg->max_tick_duration_us == 0u || cfg->can_tx_fail_ticks == 0u) {
+        cfg->max_tick_duration_us == 0u || cfg->can_tx_fail_ticks == 0u ||
+        cfg->brake_lag_us > 1000000u || cfg->late_tick_limit == 0u) {
         return GARD_FW_EINVAL;
     }
     for (i = 0u; i < GARD_FW_AXES; i++) {
@@ -99,6 +102,23 @@ static bool input_finite(const gard_fw_safety_input_t *in)
 static float absf(float x)
 {
     return (x < 0.0f) ? -x : x;
+}
+
+float gard_fw_safety_stop_speed(float a, float t_s, float d)
+{
+    float at;
+    if (!(d > 0.0f) || !(a > 0.0f) || !gard_fw_finite(d) || !gard_fw_finite(a) ||
+        !gard_fw_finite(t_s) || t_s < 0.0f) {
+        return 0.0f;
+    }
+    at = a * t_s;
+    return sqrtf(at * at + 2.0f * a * d) - at;
+}
+
+/* Reaction time of the braking curve: one tick of latency + the drive's lag. */
+static float brake_time(const gard_fw_safety_config_t *c, float dt_s)
+{
+    return dt_s + (float)c->brake_lag_us * 1.0e-6f;
 }
 
 static void latch_bits(gard_fw_safety_t *s, uint32_t bits, uint64_t now_us, uint32_t *added)
@@ -199,6 +219,19 @@ gard_fw_status_t gard_fw_safety_update(gard_fw_safety_t *s, const gard_fw_safety
                 detect |= BIT(GARD_FW_FAULT_FOLLOWING);
             }
         }
+        /* toward a soft limit faster than the axis can still stop before it
+         * at the motor's full deceleration: the drive does not follow the
+         * braking curve (e.g. its RPDOs are lost and it keeps the last
+         * target). At once: the 50 ms filter above would be too late. The
+         * position is one tick old, hence one more tick of reaction. */
+        if (in->homed) {
+            float v = in->enc_vel_mm_s[i];
+            float d = (v > 0.0f) ? c->soft_max_mm[i] - in->pos_mm[i] : in->pos_mm[i] - c->soft_min_mm[i];
+            float vmax = gard_fw_safety_stop_speed(c->accel_limit_mm_s2[i], brake_time(c, dt) + dt, d);
+            if (absf(v) > vmax + c->following_tol_mm_s) {
+                detect |= BIT(GARD_FW_FAULT_FOLLOWING);
+            }
+        }
     }
     for (i = 0u; i < GARD_FW_AXES; i++) {
         s->prev_drive_vel_mm_s[i] = in->drive_vel_mm_s[i];
@@ -219,6 +252,14 @@ gard_fw_status_t gard_fw_safety_update(gard_fw_safety_t *s, const gard_fw_safety
             if (in->limit_switch[i]) {
                 detect |= BIT(GARD_FW_FAULT_LIMIT_SWITCH);
             }
+        }
+    }
+    for (i = 0u; i < GARD_FW_AXES; i++) {
+        /* a home switch that reads engaged with the (homed) axis inside the
+         * workspace cannot be actuated: stuck closed or a broken wire */
+        if (in->limit_switch[i] && in->axis_homed[i] &&
+            in->pos_mm[i] >= c->soft_min_mm[i] - c->soft_tol_mm) {
+            cause |= BIT(GARD_FW_FAULT_LIMIT_SWITCH);
         }
     }
 
@@ -260,7 +301,7 @@ gard_fw_status_t gard_fw_safety_update(gard_fw_safety_t *s, const gard_fw_safety
         if (in->drive_fault_state[i]) {
             cause |= BIT(GARD_FW_FAULT_DRIVE_FAULT);
         }
-        if (!in->drive_alive[i]) {
+        if (!in->drive_alive[i] || in->drive_tpdo_stale[i]) {
             cause |= BIT(GARD_FW_FAULT_DRIVE_COMM);
         }
     }
@@ -280,6 +321,21 @@ gard_fw_status_t gard_fw_safety_update(gard_fw_safety_t *s, const gard_fw_safety
     /* --- tick timing ------------------------------------------------------ */
     if (in->tick_gap_us > c->max_tick_gap_us) {
         detect |= BIT(GARD_FW_FAULT_TICK_MISSED);
+    }
+    /* a gap of more than 1.5 periods lost a tick; one is tolerated, a run of
+     * them is a lost control rate (e.g. every other tick: 500 Hz) */
+    if ((uint64_t)in->tick_gap_us * 2u > (uint64_t)c->tick_period_us * 3u) {
+        if (s->late_ticks < UINT8_MAX) {
+            s->late_ticks++;
+        }
+    } else {
+        s->late_ticks = 0u;
+    }
+    if (s->late_ticks >= c->late_tick_limit) {
+        detect |= BIT(GARD_FW_FAULT_TICK_MISSED);
+    }
+    if (s->late_ticks >= 2u) {
+        cause |= BIT(GARD_FW_FAULT_TICK_MISSED);
     }
     if (in->tick_duration_us > c->max_tick_duration_us) {
         detect |= BIT(GARD_FW_FAULT_TICK_OVERRUN);
@@ -328,16 +384,20 @@ gard_fw_status_t gard_fw_safety_reset(gard_fw_safety_t *s, uint32_t ignore)
     return GARD_FW_OK;
 }
 
-/* Highest speed toward a limit `d` mm away that can still stop at it with
- * deceleration `a`, and that does not cross it within one tick. */
-static float brake_speed(float a, float d, float dt_s)
+/* Highest command toward a limit `d` mm away: stops at it with deceleration
+ * `a` after the reaction time T, and near it a position loop of gain
+ * 1 / (4 T) (overdamped around the latency and the drive's lag). */
+static float brake_speed(const gard_fw_safety_config_t *c, float a, float d, float dt_s)
 {
+    float t = brake_time(c, dt_s);
     float v;
+    float lin;
     if (d <= 0.0f) {
         return 0.0f;
     }
-    v = sqrtf(2.0f * a * d);
-    return (v * dt_s > d) ? d / dt_s : v;
+    v = gard_fw_safety_stop_speed(a, t, d);
+    lin = d / (4.0f * t);
+    return (lin < v) ? lin : v;
 }
 
 gard_fw_status_t gard_fw_safety_clamp(const gard_fw_safety_t *s, uint8_t axis, float v_req,
@@ -369,12 +429,12 @@ gard_fw_status_t gard_fw_safety_clamp(const gard_fw_safety_t *s, uint8_t axis, f
         float to_max = c->soft_max_mm[axis] - pos_mm;
         float to_min = pos_mm - c->soft_min_mm[axis];
         if (v > 0.0f) {
-            float vmax = brake_speed(c->stop_decel_mm_s2[axis], to_max, dt_s);
+            float vmax = brake_speed(c, c->stop_decel_mm_s2[axis], to_max, dt_s);
             if (v > vmax) {
                 v = vmax;
             }
         } else if (v < 0.0f) {
-            float vmin = -brake_speed(c->stop_decel_mm_s2[axis], to_min, dt_s);
+            float vmin = -brake_speed(c, c->stop_decel_mm_s2[axis], to_min, dt_s);
             if (v < vmin) {
                 v = vmin;
             }

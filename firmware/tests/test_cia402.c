@@ -37,12 +37,22 @@ static void feed(gard_fw_cia402_t *m, uint32_t id, uint8_t dlc, const uint8_t *d
     CHECK_EQ(gard_fw_cia402_on_frame(m, &f, now, NULL, NULL), 1);
 }
 
+static void tpdo2(gard_fw_cia402_t *m, uint8_t node, int32_t vel, uint64_t now)
+{
+    uint8_t b[4];
+    gard_co_put_u32(&b[0], (uint32_t)vel);
+    feed(m, 0x280u + node, 4u, b, now);
+}
+
+/* A drive's answer to one SYNC: TPDO1 (statusword, position), then TPDO2
+ * (velocity 0). */
 static void tpdo1(gard_fw_cia402_t *m, uint8_t node, uint16_t sw, int32_t pos, uint64_t now)
 {
     uint8_t b[6];
     gard_co_put_u16(&b[0], sw);
     gard_co_put_u32(&b[2], (uint32_t)pos);
     feed(m, 0x180u + node, 6u, b, now);
+    tpdo2(m, node, 0, now);
 }
 
 static void heartbeat(gard_fw_cia402_t *m, uint8_t node, uint8_t state, uint64_t now)
@@ -384,9 +394,29 @@ static void test_heartbeat_consumer_and_tpdo_timeout(void)
     /* TPDO1 older than 5 ms: communication not ok even with heartbeat */
     CHECK(gard_fw_cia402_comm_ok(&m, 0u, t + 5000u));
     CHECK(!gard_fw_cia402_comm_ok(&m, 0u, t + 5001u));
-    /* heartbeat says pre-operational: not ok */
+    /* no TPDO from anyone: our SYNCs do not get out, not the drive's loss */
+    CHECK(!gard_fw_cia402_tpdo_stale(&m, 0u, t + 5001u));
+    /* drive 2 answers: with drive 1 operational its loss persists */
+    tpdo1(&m, 2u, 0x0237u, 0, t + 4000u);
+    CHECK(!gard_fw_cia402_tpdo_stale(&m, 0u, t + 5000u));
+    CHECK(gard_fw_cia402_tpdo_stale(&m, 0u, t + 5001u));
+    CHECK(!gard_fw_cia402_tpdo_stale(&m, 1u, t + 5001u));
+    /* TPDO2 (velocity actual) older than 5 ms: the same */
+    {
+        uint8_t b6[6] = {0x37, 0x02, 0, 0, 0, 0};
+        feed(&m, 0x181u, 6u, b6, t + 4000u); /* TPDO1 only */
+        CHECK(gard_fw_cia402_comm_ok(&m, 0u, t + 5000u));
+        CHECK(!gard_fw_cia402_comm_ok(&m, 0u, t + 5001u));
+        CHECK(gard_fw_cia402_tpdo_stale(&m, 0u, t + 5001u));
+        tpdo2(&m, 1u, 0, t + 5001u);
+        CHECK(gard_fw_cia402_comm_ok(&m, 0u, t + 5001u));
+        CHECK(!gard_fw_cia402_tpdo_stale(&m, 0u, t + 5001u));
+    }
+    /* heartbeat says pre-operational: not ok; missing TPDOs are then not
+     * a persisting loss (the drive sends none until it is started again) */
     heartbeat(&m, 1u, 0x7Fu, t);
     CHECK(!gard_fw_cia402_comm_ok(&m, 0u, t));
+    CHECK(!gard_fw_cia402_tpdo_stale(&m, 0u, t + 10000u));
     /* boot-up while running: rebooted */
     heartbeat(&m, 1u, 0x00u, t);
     CHECK(m.drive[0].rebooted);

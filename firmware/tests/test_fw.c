@@ -456,8 +456,15 @@ static void test_drive_tpdo_loss(void)
     F.drive[0].tpdo_mute = true;
     n = expect_stop(B(DRIVE_COMM), 10);
     CHECK(n >= 5 && n <= 7); /* TPDO1 older than 5 ms */
-    /* heartbeat still alive: the cause is gone for the reset rule */
+    /* heartbeat alive and operational, TPDOs still missing: the loss persists */
+    ticks(50);
+    CHECK_EQ(gard_fw_reset_fault(&FW), GARD_FW_ESTATE);
+    CHECK(FW.reset_refused & B(DRIVE_COMM));
+    ticks(50);
+    CHECK_EQ(FW.state, GARD_FW_STATE_PROTECTIVE_STOP);
+    CHECK_EQ(F.pin[GARD_HAL_PIN_DRIVE_ENABLE], 0);
     F.drive[0].tpdo_mute = false;
+    ticks(2);
     recover_to_ready(); /* reconfigured and homed again */
 }
 
@@ -577,7 +584,11 @@ static void test_limit_switch_while_homed(void)
     F.drive[1].sw_stuck_closed = true;
     n = expect_stop(B(LIMIT_SWITCH), 10);
     CHECK(n >= 5 && n <= 7); /* debounce 5 ms */
+    /* still engaged with the axis inside the workspace: refused */
+    CHECK_EQ(gard_fw_reset_fault(&FW), GARD_FW_ESTATE);
+    CHECK(FW.reset_refused & B(LIMIT_SWITCH));
     F.drive[1].sw_stuck_closed = false;
+    ticks(10); /* debounced release */
     recover_to_ready();
 }
 

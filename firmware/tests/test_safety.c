@@ -1,4 +1,5 @@
 /* test_safety.c - the supervisor's conditions, latch, reset rule, clamp. */
+#include <math.h>
 #include <string.h>
 
 #include "gard_safety.h"
@@ -293,8 +294,15 @@ static void test_clamp(void)
     CHECK_EQ(gard_fw_safety_clamp(&s, 1u, 10.0f, 10.0f, 1.0f, true, 0.001f, &v), GARD_FW_OK);
     CHECK_EQ(v, 10.0f);
     /* braking curve: v <= sqrt(2 * 800 * d) */
+    /* braking curve: v <= -a T + sqrt((a T)^2 + 2 a d), a = 800, T = 1 ms + 2 ms lag */
     CHECK_EQ(gard_fw_safety_clamp(&s, 0u, 160.0f, 160.0f, 640.0f, true, 0.001f, &v), GARD_FW_OK);
-    CHECK_NEAR(v, 113.137, 1e-2);
+    CHECK_NEAR(v, -2.4 + sqrt(2.4 * 2.4 + 2.0 * 800.0 * 8.0), 1e-2);
+    /* near the limit the final approach d / (4 T) */
+    CHECK_EQ(gard_fw_safety_clamp(&s, 0u, 160.0f, 10.0f, 647.9f, true, 0.001f, &v), GARD_FW_OK);
+    CHECK_NEAR(v, 0.1 / 0.012, 2e-2);
+    CHECK_NEAR(gard_fw_safety_stop_speed(800.0f, 0.0f, 8.0f), 113.137, 1e-2);
+    CHECK_EQ(gard_fw_safety_stop_speed(800.0f, 0.003f, 0.0f), 0.0f);
+    CHECK_EQ(gard_fw_safety_stop_speed(800.0f, 0.003f, -1.0f), 0.0f);
     /* not homed: no soft limits */
     CHECK_EQ(gard_fw_safety_clamp(&s, 0u, 10.0f, 10.0f, 700.0f, false, 0.001f, &v), GARD_FW_OK);
     CHECK_EQ(v, 10.0f);
@@ -309,6 +317,36 @@ static void test_clamp(void)
         }
         CHECK(pos <= 648.0 + 1e-4); /* float position: within rounding */
         CHECK(pos > 647.99);
+    }
+    /* the same against a drive with a 2 ms first-order velocity lag whose
+     * position is read one tick late (TPDO of the previous SYNC) and that
+     * applies the command at this tick's SYNC: no overshoot either, at
+     * every approach speed (the plain curve overshot by ~20 um here) */
+    {
+        static const float speeds[] = {5.0f, 20.0f, 50.0f, 160.0f};
+        int j;
+        for (j = 0; j < 4; j++) {
+            double pos = 640.0, vel = 0.0, meas = pos, pmax = pos;
+            prev = 0.0f;
+            for (k = 0; k < 4000; k++) {
+                int sub;
+                CHECK_EQ(gard_fw_safety_clamp(&s, 0u, speeds[j], prev, (float)meas, true, 0.001f, &v),
+                         GARD_FW_OK);
+                prev = v;
+                meas = pos; /* sampled at this SYNC, read next tick */
+                for (sub = 0; sub < 4; sub++) { /* the drive's 250 us loop */
+                    double a = exp(-0.25 / 2.0);
+                    double e = vel - (double)v;
+                    pos += (double)v * 0.00025 + e * 0.002 * (1.0 - a);
+                    vel = (double)v + e * a;
+                    if (pos > pmax) {
+                        pmax = pos;
+                    }
+                }
+            }
+            CHECK(pmax <= 648.0 + 1e-5);
+            CHECK(pos > 647.99);
+        }
     }
     CHECK_EQ(gard_fw_safety_clamp(&s, 0u, 0.0f / 0.0f, 0.0f, 1.0f, true, 0.001f, &v), GARD_FW_EINVAL);
     CHECK_EQ(gard_fw_safety_clamp(&s, 2u, 0.0f, 0.0f, 1.0f, true, 0.001f, &v), GARD_FW_EINVAL);

@@ -76,12 +76,6 @@ def test_can_drop_tpdo1_drive_comm(moving):
     assert_reset_recovers(dev, rehome=True, what="after TPDO1 loss")
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "DRIVE_COMM's persisting cause is only the heartbeat (safety.c: cause |= DRIVE_COMM iff "
-    "!drive_alive); a stale TPDO1 (> 5 ms) is not a persisting cause, so reset_fault() is accepted "
-    "(returns 0) while TPDO1 frames are still lost, the device leaves PROTECTIVE_STOP for CONFIGURING "
-    "(DRIVE_ENABLE closed for the pending drive reset, decided on the lost drive's stale "
-    "'operation enabled' statusword) and only faults again (DRIVE_CONFIG) after the 1 s start timeout"))
 def test_can_drop_tpdo1_reset_refused_while_lost(moving):
     dev = moving
     tel, t = inject(dev, CanDrop(cob_ids=[TPDO1_X]), 0.1)
@@ -89,11 +83,6 @@ def test_can_drop_tpdo1_reset_refused_while_lost(moving):
     assert_reset_refused(dev, "TPDO1 still lost", pending_ok=True)
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "TPDO2 (velocity actual 0x606C) has no timeout: cia402.c records tpdo2_us but "
-    "gard_fw_cia402_comm_ok() checks only TPDO1, so with every 0x282 frame dropped the firmware keeps "
-    "the last velocity actual (fed to the c_core controller and the OVERACCEL check) and runs on "
-    "with no fault"))
 def test_can_drop_tpdo2_detected(moving):
     dev = moving
     tel, t = inject(dev, CanDrop(cob_ids=[TPDO2_Y]), 0.3)
@@ -121,12 +110,6 @@ def test_can_drop_rpdo1_following(device_factory):
     assert_reset_recovers(dev, rehome=False, what="after RPDO loss")
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "RPDO1 loss while approaching a soft limit at 160 mm/s: the drive keeps its last target; the "
-    "firmware's braking curve only changes commands that never arrive, FOLLOWING needs 50 ms "
-    "(following_time_us) and fires at x = 646.46 mm still at 160 mm/s, the relay coast then ends at "
-    "x = 649.66 mm, 1.66 mm beyond soft_max 648 mm (no immediate 'speed toward the limit above the "
-    "braking curve' plausibility check, no RPDO deadline monitoring in the drives)"))
 def test_can_drop_rpdo1_near_soft_limit_stays_inside(device_factory):
     dev = boot(device_factory(seed=1))
     dev.move_to(560.0, 300.0, speed_mm_s=160.0)
@@ -220,12 +203,6 @@ def test_can_short_bus_off_recovers(moving):
     assert_reset_recovers(dev, rehome=True, what="after a short bus-off")
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "after a CAN outage longer than the drives' heartbeat consumer time (300 ms; here 0.4 s of "
-    "bus-off from CRC errors) the drives are in FAULT (EMCY 0x8130) and NMT PRE-OPERATIONAL, sending "
-    "no TPDOs; the accepted reset runs the full configuration (NMT start), CONFIGURING then sees both "
-    "drives in FAULT and latches DRIVE_FAULT instead of fault-resetting them: a second reset_fault() "
-    "is needed (same root cause as test_driver_silent_recovers_with_one_reset)"))
 def test_can_long_outage_recovers_with_one_reset(moving):
     dev = moving
     tel, t = inject(dev, CanCorrupt(cob_ids=[RPDO1_X], mode="crc"), 0.5, until_s=0.4)
@@ -233,14 +210,6 @@ def test_can_long_outage_recovers_with_one_reset(moving):
     assert_reset_recovers(dev, rehome=True, what="after a 0.4 s bus-off")
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "a reset tried during the outage is accepted (bus-off had auto-recovered) and restarts the CiA 402 "
-    "master's configuration, which CAN_BUS_OFF interrupts again; once the bus is healthy every later "
-    "reset_fault() goes 'pending' (drives in FAULT, statusword 0x0218) but the master is not in "
-    "STARTING/OPERATIONAL, so cia402_process sends no RPDO1 at all (0 frames 0x201/0x202 on the wire "
-    "in 0.6 s, controlword stays 0x0000, no 0x0080 edge); each pending reset is refused after "
-    "reset_timeout_us, 3 in a row: the device never leaves PROTECTIVE_STOP without a power cycle "
-    "(the reconfiguration that would fix it only runs after the pending reset succeeds)"))
 def test_can_outage_recovers_after_a_reset_during_it(moving):
     dev = moving
     f = CanCorrupt(cob_ids=[RPDO1_X], mode="crc")
@@ -270,12 +239,6 @@ def test_driver_silent(moving):
     assert_stays_stopped(dev, 0.3, "driver back, no reset yet")
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "a drive that was silent comes back in FAULT (it consumed no heartbeat for 300 ms: EMCY 0x8130, "
-    "NMT pre-operational, no TPDOs); the firmware decides the pending fault reset on its stale last "
-    "statusword (0x1637, operation enabled) and sends node 1 no fault-reset edge, the reset completes, "
-    "CONFIGURING then sees node 1 in FAULT and latches DRIVE_FAULT: one accepted reset does not bring "
-    "the device back, a second reset_fault() is needed"))
 def test_driver_silent_recovers_with_one_reset(moving):
     dev = moving
     f = DriverSilent(contract.NODE_X)
@@ -356,11 +319,6 @@ def test_limit_switch_stuck_closed_while_homed(moving):
     assert_reset_recovers(dev, rehome=True, what="switch released")
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "LIMIT_SWITCH has no persisting cause (docs/firmware.md fault table '—'; safety.c never sets it "
-    "in `cause`): reset_fault() returns 0 while the X home switch still reads engaged at x ~ 42 mm, "
-    "the device closes DRIVE_ENABLE and enables the drives (CONFIGURING -> HOMING) although the "
-    "firmware can see the cause"))
 def test_limit_switch_stuck_closed_reset_refused(moving):
     dev = moving
     inject(dev, LimitStuck("x", closed=True), 0.1)
@@ -396,12 +354,6 @@ def test_tick_overrun_tick_missed(moving):
     assert_reset_recovers(dev, rehome=False, what="ticks on time again")
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "every other tick lost (TickOverrun 1500 us: 2 ms gaps, each within max_tick_gap_us 2.5 ms) is "
-    "never reported as a timing fault; gard_fw.c measure() divides the TPDO1 position difference by "
-    "n * nominal tick period, so the encoder velocity reads 2x the true speed and the supervisor "
-    "latches FOLLOWING ~100 ms later while both axes follow their command exactly (true velocity == "
-    "target): misdiagnosed root cause"))
 def test_tick_rate_halved_is_a_timing_fault(moving):
     dev = moving
     tel, t = inject(dev, TickOverrun(1500), 0.3)
@@ -411,10 +363,6 @@ def test_tick_rate_halved_is_a_timing_fault(moving):
         pytest.fail("500 Hz control rate (half the configured 1 kHz) ran on with no fault")
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "with ticks still 2 ms late (TickOverrun 2000 us active, settled into 2 ms gaps) reset_fault() "
-    "returns 0 and the device goes back to READY at 500 Hz: the sustained rate loss is not a "
-    "persisting cause of TICK_MISSED"))
 def test_tick_overrun_reset_refused_while_late(moving):
     dev = moving
     inject(dev, TickOverrun(2000), 0.1)

@@ -269,13 +269,6 @@ def test_transparent_free_motion_follows_the_push(device_factory, direction_deg)
 
 
 # --------------------------------------------------------------------------- soft limits
-@pytest.mark.xfail(strict=True, reason=(
-    "every approach to a soft limit ends ~20 um beyond it: moving to x = 648 mm (soft_max) and "
-    "pushing into it in Transparent Mode both stop at firmware x = 648.0195 mm (true 648.020): "
-    "the clamp's braking curve v <= min(sqrt(2*800*d), d/dt) (safety.c brake_speed) ignores the "
-    "drive's velocity lag (tau 2 ms) and the one-tick RPDO->SYNC latency, so the last non-zero "
-    "target (~9.5 mm/s at 0.057 mm before the limit) still carries the axis past it; target is 0 "
-    "from x = 648.003 on"))
 def test_pushing_into_the_soft_limit_stops_at_it(device_factory):
     m = maps.from_area(lambda X, Y: -np.ones_like(X), E.EXTENT, 1.0)
     ctrl = Controller(m, ControlParams(mass_kg=3.0, friction_mu=0.02))
