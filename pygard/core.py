@@ -332,7 +332,7 @@ class RingCache:
     def __init__(self, r_min: int = 2, r_max: int = 64):
         n = lib.gard_ring_cache_points(int(r_min), int(r_max))
         if n == 0:
-            raise GardInvalidArgument(f"ring radii must satisfy 1 <= r_min <= r_max <= 255, got {r_min}, {r_max}")
+            raise GardInvalidArgument(f"ring radii must satisfy 1 <= r_min <= r_max <= 126, got {r_min}, {r_max}")
         self._points = ffi.new("gard_ring_point_t[]", n)
         self._start = ffi.new("uint32_t[]", r_max - r_min + 2)
         self._c = ffi.new("gard_ring_cache_t *")
@@ -443,7 +443,7 @@ class Controller:
             reach = v * self.params.lookahead_s
             if self.params.brake_mm_s2 > 0:
                 reach = max(reach, v * v / (2 * self.params.brake_mm_s2))
-            r_max = min(255, max(8, int(math.ceil(reach / mrm.res_mm)) + 4))
+            r_max = min(126, max(8, int(math.ceil(reach / mrm.res_mm)) + 4))
             rings = RingCache(2, r_max)
         self.rings = rings
         self._c = ffi.new("gard_ctrl_t *")

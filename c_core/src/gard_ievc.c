@@ -20,6 +20,33 @@ static float pseudo_angle(float x, float y)
     return 2.0f - p;
 }
 
+/* Pseudo-angle in [0, 4) quantised to 16 bits: the sort and search key. */
+static uint16_t pa_key(float x, float y)
+{
+    const float q = pseudo_angle(x, y) * 16383.75f + 0.5f;
+    return (uint16_t)(q >= 65535.0f ? 65535.0f : q);
+}
+
+/* Unit direction of a ring offset. The cache stores only the offset (4 bytes
+ * a point, so radii up to 32 cells fit an MCU); the length is recomputed,
+ * identically on every platform (sqrtf is exact). */
+static void unit_of(const gard_ring_point_t *p, float *ux, float *uy)
+{
+    const float fx = (float)p->dx;
+    const float fy = (float)p->dy;
+    const float inv = 1.0f / gard_norm2(fx, fy);
+    *ux = fx * inv;
+    *uy = fy * inv;
+}
+
+static float align(const gard_ring_point_t *p, float vx, float vy)
+{
+    float ux;
+    float uy;
+    unit_of(p, &ux, &uy);
+    return vx * ux + vy * uy;
+}
+
 /* Algorithm 4's inCircle on integers: |dx^2 + dy^2 - R^2| < 2R. */
 static int on_ring(int32_t dx, int32_t dy, int32_t r)
 {
@@ -117,15 +144,10 @@ gard_status_t gard_ring_cache_init(gard_ring_cache_t *c, uint32_t r_min, uint32_
                 if (!on_ring(dx, dy, ri)) {
                     continue;
                 }
-                const float fx = (float)dx;
-                const float fy = (float)dy;
-                const float len = gard_norm2(fx, fy);
                 gard_ring_point_t *pt = &points[k++];
-                pt->dx = (int16_t)dx;
-                pt->dy = (int16_t)dy;
-                pt->ux = fx / len;
-                pt->uy = fy / len;
-                pt->pa = pseudo_angle(fx, fy);
+                pt->dx = (int8_t)dx;
+                pt->dy = (int8_t)dy;
+                pt->pa = pa_key((float)dx, (float)dy);
             }
         }
         sort_ring(&points[first], k - first);
@@ -161,7 +183,7 @@ gard_status_t gard_ievc_params_check(const gard_ievc_params_t *p)
 }
 
 /* First index of a ring (n points sorted by pa) with pa >= key, modulo n. */
-static uint32_t ring_lower_bound(const gard_ring_point_t *p, uint32_t n, float key)
+static uint32_t ring_lower_bound(const gard_ring_point_t *p, uint32_t n, uint16_t key)
 {
     uint32_t lo = 0;
     uint32_t hi = n;
@@ -183,10 +205,10 @@ static uint32_t ring_lower_bound(const gard_ring_point_t *p, uint32_t n, float k
 static int32_t walk_forward(const gard_ring_point_t *p, uint32_t n, const gard_view_t *view,
                             int32_t cx, int32_t cy, float vx, float vy, uint32_t *steps_out)
 {
-    uint32_t right = ring_lower_bound(p, n, pseudo_angle(vx, vy));
+    uint32_t right = ring_lower_bound(p, n, pa_key(vx, vy));
     uint32_t left = right == 0u ? n - 1u : right - 1u;
-    float dr = vx * p[right].ux + vy * p[right].uy;
-    float dl = vx * p[left].ux + vy * p[left].uy;
+    float dr = align(&p[right], vx, vy);
+    float dl = align(&p[left], vx, vy);
     for (uint32_t steps = 0; steps < n; steps++) {
         const int take_right = dr >= dl;
         const uint32_t i = take_right ? right : left;
@@ -199,10 +221,10 @@ static int32_t walk_forward(const gard_ring_point_t *p, uint32_t n, const gard_v
         }
         if (take_right) {
             right = right + 1u == n ? 0u : right + 1u;
-            dr = vx * p[right].ux + vy * p[right].uy;
+            dr = align(&p[right], vx, vy);
         } else {
             left = left == 0u ? n - 1u : left - 1u;
-            dl = vx * p[left].ux + vy * p[left].uy;
+            dl = align(&p[left], vx, vy);
         }
     }
     return -1;
@@ -275,7 +297,7 @@ static int32_t scan_ring(const gard_ring_point_t *p, uint32_t n, const gard_view
         if (!gard_view_permitted(view, cx + p[i].dx, cy + p[i].dy)) {
             continue;
         }
-        const float d = vx * p[i].ux + vy * p[i].uy;
+        const float d = align(&p[i], vx, vy);
         if (d > best_dot) {
             best_dot = d;
             best = (int32_t)i;
@@ -290,8 +312,7 @@ static void aim(uint32_t variant, const gard_ring_point_t *pt, int32_t cx, int32
                 float fx, float fy, float *dx, float *dy)
 {
     if (variant == (uint32_t)GARD_IEVC_PAPER) {
-        *dx = pt->ux;
-        *dy = pt->uy;
+        unit_of(pt, dx, dy);
         return;
     }
     const float tx = (float)(cx + pt->dx) + 0.5f - fx;
@@ -351,7 +372,7 @@ gard_status_t gard_ievc_step(const gard_ievc_params_t *params, const gard_ring_c
         int band = 0;
         const uint32_t mid = run_middle(ring, n, view, cx, cy, target, &band);
         /* Keep the middle only while it is still ahead. */
-        if (params->centerline && vx * ring[mid].ux + vy * ring[mid].uy > 0.0f) {
+        if (params->centerline && align(&ring[mid], vx, vy) > 0.0f) {
             target = mid;
         }
         float m;

@@ -38,7 +38,7 @@ gard_status_t gard_map_rom_fan(gard_map_t *m, const float *xy_mm, size_t n, uint
                                gard_rect_t *touched);
 size_t gard_map_bytes_used(const gard_map_t *m);
 
-typedef struct { int16_t dx, dy; float ux, uy; float pa; } gard_ring_point_t;
+typedef struct { int8_t dx, dy; uint16_t pa; } gard_ring_point_t;
 typedef struct { uint16_t r_min, r_max; ...; } gard_ring_cache_t;
 size_t gard_ring_cache_points(uint32_t r_min, uint32_t r_max);
 gard_status_t gard_ring_cache_init(gard_ring_cache_t *c, uint32_t r_min, uint32_t r_max,

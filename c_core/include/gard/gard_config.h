@@ -11,9 +11,9 @@
 #define GARD_ASSERT(x) ((void)0)
 #endif
 
-/* Largest IEVC look-ahead circle radius, in map cells (limits the ring cache). */
+/* Largest IEVC look-ahead circle radius, in map cells (ring offsets are int8). */
 #ifndef GARD_RING_MAX_RADIUS
-#define GARD_RING_MAX_RADIUS 255
+#define GARD_RING_MAX_RADIUS 126
 #endif
 
 #endif /* GARD_CONFIG_H */

@@ -90,10 +90,9 @@ enum {
 typedef enum { GARD_IEVC_SUBCELL = 0, GARD_IEVC_PAPER = 1 } gard_ievc_variant_t;
 
 typedef struct {
-    int16_t dx, dy;  /* candidate offset, cells */
-    float ux, uy;    /* unit direction of the offset */
-    float pa;        /* pseudo-angle of the offset in [0, 4), sort key */
-} gard_ring_point_t;
+    int8_t dx, dy;   /* candidate offset, cells */
+    uint16_t pa;     /* pseudo-angle of the offset, [0, 4) scaled to 16 bits: sort key */
+} gard_ring_point_t; /* 4 bytes: radii 2..32 take 26 KB, 2..40 take 41 KB */
 
 typedef struct {
     gard_ring_point_t *points; /* caller memory, sorted by pa within a ring */

@@ -133,7 +133,7 @@ void gard_port_can_stats(gard_port_can_stats_t *out);
 #define GARD_PORT_RING_R_MIN 2u
 #define GARD_PORT_UPLOAD_BYTES 8192u /* map upload staging (0x2311): circle ~5 KB */
 #ifndef GARD_PORT_RING_R_MAX
-#define GARD_PORT_RING_R_MAX 16u   /* cells: 4 mm; see docs/firmware.md   */
+#define GARD_PORT_RING_R_MAX 32u   /* cells: 8 mm = the stopping distance at 160 mm/s; docs/firmware.md */
 #endif
 
 typedef struct gard_port_core {
