@@ -77,15 +77,17 @@ def gard_py_can_send(py, can_id, dlc, data):
 
 
 @ffi.def_extern()
-def gard_py_can_receive(py, can_id, dlc, data):
+def gard_py_can_fill(py, frames, cap):
     rx = ffi.from_handle(py)._can_port.rx
-    if not rx:
-        return 0
-    cid, payload = rx.popleft()
-    can_id[0] = cid
-    dlc[0] = len(payload)
-    ffi.memmove(data, payload, len(payload))
-    return 1
+    n = 0
+    while rx and n < cap:
+        cid, payload = rx.popleft()
+        f = frames[n]
+        f.id = cid
+        f.dlc = len(payload)
+        f.data[0:len(payload)] = payload
+        n += 1
+    return n
 
 
 @ffi.def_extern()

@@ -8,7 +8,7 @@ void gard_py_gpio_write(void *py, uint8_t pin, uint8_t level);
 uint8_t gard_py_gpio_read(void *py, uint8_t pin);
 uint64_t gard_py_delay_us(void *py, uint32_t us);
 int32_t gard_py_can_send(void *py, uint32_t id, uint8_t dlc, const uint8_t *data);
-int32_t gard_py_can_receive(void *py, uint32_t *id, uint8_t *dlc, uint8_t *data);
+int32_t gard_py_can_fill(void *py, gard_hal_can_frame_t *frames, uint32_t cap);
 uint32_t gard_py_can_status(void *py);
 uint32_t gard_py_gpio_clock_in(void *py, uint8_t sclk_pin, uint8_t dout_pin, uint8_t n);
 
@@ -48,18 +48,17 @@ static int32_t host_can_send(void *ctx, const gard_hal_can_frame_t *frame)
 
 static int32_t host_can_receive(void *ctx, gard_hal_can_frame_t *frame)
 {
-    uint32_t id = 0;
-    uint8_t dlc = 0;
-    uint8_t data[GARD_HAL_CAN_MAX_DLC] = {0};
-    const int32_t r = gard_py_can_receive(port_of(ctx)->py, &id, &dlc, data);
-    if (r == 1) {
-        frame->id = id;
-        frame->dlc = dlc;
-        for (uint8_t i = 0; i < GARD_HAL_CAN_MAX_DLC; i++) {
-            frame->data[i] = data[i];
+    gard_host_port_t *p = port_of(ctx);
+    if (p->rx_i >= p->rx_n) {
+        const int32_t n = gard_py_can_fill(p->py, p->rx, GARD_HOST_RX_BATCH);
+        p->rx_i = 0u;
+        p->rx_n = n > 0 ? (uint32_t)n : 0u;
+        if (p->rx_n == 0u) {
+            return n < 0 ? n : 0;
         }
     }
-    return r;
+    *frame = p->rx[p->rx_i++];
+    return 1;
 }
 
 static uint32_t host_gpio_clock_in(void *ctx, uint8_t sclk_pin, uint8_t dout_pin, uint8_t n)
@@ -107,4 +106,6 @@ void gard_host_port_init(gard_host_port_t *port, void *py)
     port->now_us = 0u;
     port->kicks = 0u;
     port->py = py;
+    port->rx_n = 0u;
+    port->rx_i = 0u;
 }

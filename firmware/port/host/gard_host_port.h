@@ -15,11 +15,17 @@
 
 #include "gard_hal.h"
 
+#define GARD_HOST_RX_BATCH 16u
+
 typedef struct gard_host_port {
     gard_hal_t hal;        /* filled by gard_host_port_init; ctx = this port */
     uint64_t now_us;       /* virtual time, written by the emulator side */
     uint32_t kicks;        /* watchdog kicks since start */
     void *py;              /* the emulator side's handle (cffi new_handle) */
+    /* Received frames fetched from the emulator in batches: one Python call
+     * hands over every pending frame (time does not pass inside a tick). */
+    gard_hal_can_frame_t rx[GARD_HOST_RX_BATCH];
+    uint32_t rx_n, rx_i;
 } gard_host_port_t;
 
 /* Fill port->hal with the host implementations; port->py = py. */
