@@ -324,7 +324,9 @@ static void drive_sync(fake_hal_t *f, fake_drive_t *d)
         drive_send(f, GARD_CO_COB_TPDO1 + d->node, 6u, b);
         memset(b, 0, sizeof(b));
         gard_co_put_u32(&b[0], (uint32_t)(int32_t)(d->vel >= 0 ? d->vel + 0.5 : d->vel - 0.5));
-        drive_send(f, GARD_CO_COB_TPDO2 + d->node, 4u, b);
+        if (!d->tpdo2_mute) {
+            drive_send(f, GARD_CO_COB_TPDO2 + d->node, 4u, b);
+        }
     }
 }
 

@@ -97,6 +97,7 @@ typedef struct fake_drive {
     uint16_t emcy_code;
     bool emcy_sent;
     bool tpdo_mute;          /* stop sending TPDOs                        */
+    bool tpdo2_mute;         /* stop sending TPDO2 only                   */
     double runaway;          /* != 0: moves at this speed (counts/s) whatever is commanded */
     bool hb_mute;            /* stop sending heartbeats                   */
     /* home switch at axis position 0 (counts 0), hysteresis 0.05 mm */

@@ -468,6 +468,80 @@ static void test_drive_tpdo_loss(void)
     recover_to_ready(); /* reconfigured and homed again */
 }
 
+static void test_drive_tpdo2_loss(void)
+{
+    int n;
+    boot_to_ready();
+    jog_running(10.0f, 0.0f);
+    F.drive[1].tpdo2_mute = true; /* velocity actual lost, TPDO1 still there */
+    n = expect_stop(B(DRIVE_COMM), 10);
+    CHECK(n >= 5 && n <= 7);
+    CHECK_EQ(gard_fw_reset_fault(&FW), GARD_FW_ESTATE);
+    CHECK(FW.reset_refused & B(DRIVE_COMM));
+    F.drive[1].tpdo2_mute = false;
+    ticks(2);
+    recover_to_ready();
+}
+
+/* A drive silent for longer than its heartbeat consumer time comes back in
+ * FAULT and NMT pre-operational (no TPDOs; its last statusword, stale, says
+ * Operation Enabled): one reset reconfigures it and fault-resets it. */
+static void test_drive_back_in_fault_one_reset(void)
+{
+    int k, edges = 0;
+    boot_to_ready();
+    F.drive[0].present = false;
+    F.drive[0].hb_mute = true;
+    F.drive[0].tpdo_mute = true;
+    (void)expect_stop(B(DRIVE_COMM), 10);
+    ticks(400);
+    F.drive[0].present = true;
+    F.drive[0].hb_mute = false;
+    F.drive[0].tpdo_mute = false;
+    F.drive[0].nmt = GARD_CO_STATE_PREOPERATIONAL;
+    F.drive[0].st = FAKE_ST_FAULT;
+    ticks(200);
+    CHECK_EQ(gard_fw_cia402_state(&FW.can, 0u), GARD_FW_CIA402_OPERATION_ENABLED); /* stale */
+    CHECK_EQ(gard_fw_reset_fault(&FW), GARD_FW_OK);
+    CHECK(!FW.reset_pending);
+    CHECK_EQ(FW.state, GARD_FW_STATE_CONFIGURING);
+    for (k = 0; k < 2000 && FW.state == GARD_FW_STATE_CONFIGURING; k++) {
+        int j;
+        fake_tx_clear(&F);
+        tick();
+        for (j = 0; j < F.tx_n; j++) {
+            if (F.tx[j].id == 0x201u && F.tx[j].data[0] == 0x80u && F.tx[j].data[1] == 0u) {
+                edges++;
+                CHECK_EQ(F.pin[GARD_HAL_PIN_DRIVE_ENABLE], 1); /* relay closed first */
+            }
+        }
+    }
+    CHECK_EQ(edges, 1);
+    CHECK_EQ(FW.state, GARD_FW_STATE_HOMING);
+    CHECK_EQ(FW.safety.latched, 0u);
+    CHECK_EQ(gard_fw_home(&FW), GARD_FW_OK);
+    CHECK(until_state(GARD_FW_STATE_READY, 20000) > 0);
+    /* a fault that persists is still found: DRIVE_FAULT reset_timeout after the edge */
+    CHECK_EQ(gard_fw_estop(&FW), GARD_FW_OK);
+    ticks(2);
+    F.drive[0].fault = true;
+    F.drive[0].fault_persists = true;
+    F.drive[0].present = false;
+    F.drive[0].hb_mute = true;
+    ticks(400);
+    F.drive[0].present = true;
+    F.drive[0].hb_mute = false;
+    F.drive[0].nmt = GARD_CO_STATE_PREOPERATIONAL;
+    ticks(200);
+    CHECK_EQ(gard_fw_reset_fault(&FW), GARD_FW_OK);
+    for (k = 0; k < 2000 && FW.state == GARD_FW_STATE_CONFIGURING; k++) {
+        tick();
+    }
+    CHECK_EQ(FW.state, GARD_FW_STATE_PROTECTIVE_STOP);
+    CHECK_EQ(FW.safety.first, GARD_FW_FAULT_DRIVE_FAULT);
+    CHECK(k > 520 && k < 700); /* SDO list + NMT start, relay 20 ms, reset_timeout_us 500 ms */
+}
+
 static void test_drive_silent(void)
 {
     int n;
@@ -606,6 +680,37 @@ static void test_tick_missed(void)
     fake_advance(&F, 1400u);
     tick();
     CHECK_EQ(FW.state, GARD_FW_STATE_READY);
+}
+
+/* Every other tick lost (2 ms gaps, each within the 2.5 ms gap limit): the
+ * encoder velocity stays true (real SYNC interval), TICK_MISSED after three
+ * late ticks, and the reset is refused while the ticks are still late. */
+static void test_tick_rate_halved(void)
+{
+    int k;
+    boot_to_ready();
+    jog_running(30.0f, 0.0f);
+    ticks(100);
+    CHECK_NEAR(FW.enc_vel_mm_s[0], 30.0, 0.1);
+    for (k = 0; k < 2; k++) {
+        fake_advance(&F, 2000u);
+        CHECK_EQ(gard_fw_tick(&FW), GARD_FW_OK);
+        CHECK_EQ(FW.state, GARD_FW_STATE_RUNNING);
+        CHECK_NEAR(FW.enc_vel_mm_s[0], 30.0, 0.1);
+    }
+    fake_advance(&F, 2000u);
+    CHECK_EQ(gard_fw_tick(&FW), GARD_FW_OK);
+    CHECK_EQ(FW.state, GARD_FW_STATE_PROTECTIVE_STOP);
+    CHECK_EQ(FW.safety.first, GARD_FW_FAULT_TICK_MISSED);
+    CHECK_EQ(FW.safety.latched, B(TICK_MISSED));
+    for (k = 0; k < 100; k++) {
+        fake_advance(&F, 2000u);
+        CHECK_EQ(gard_fw_tick(&FW), GARD_FW_OK);
+    }
+    CHECK_EQ(gard_fw_reset_fault(&FW), GARD_FW_ESTATE);
+    CHECK(FW.reset_refused & B(TICK_MISSED));
+    ticks(2);
+    recover_to_ready();
 }
 
 static int g_slow_once;
@@ -805,6 +910,8 @@ int main(void)
     RUN(test_drive_fault_emcy_and_reset);
     RUN(test_drive_tpdo_loss);
     RUN(test_drive_silent);
+    RUN(test_drive_tpdo2_loss);
+    RUN(test_drive_back_in_fault_one_reset);
     RUN(test_heartbeat_loss);
     RUN(test_can_send_failures);
     RUN(test_can_send_errors);
@@ -814,6 +921,7 @@ int main(void)
     RUN(test_soft_limit_violation);
     RUN(test_limit_switch_while_homed);
     RUN(test_tick_missed);
+    RUN(test_tick_rate_halved);
     RUN(test_tick_overrun);
     RUN(test_reentered_tick);
     RUN(test_homing_alarm_not_found);

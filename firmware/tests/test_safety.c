@@ -119,7 +119,10 @@ static void m_tx(gard_fw_safety_input_t *in) { in->can_tx_fail_ticks = 3u; }
 static void m_tx_still(gard_fw_safety_input_t *in) { in->can_tx_fail_ticks = 1u; }
 static void m_busoff(gard_fw_safety_input_t *in) { in->can_bus_off = true; }
 static void m_switch(gard_fw_safety_input_t *in) { in->limit_switch[0] = true; }
+static void m_switch_inside(gard_fw_safety_input_t *in) { in->limit_switch[0] = true; in->axis_homed[0] = true; }
+static void m_tpdo_stale(gard_fw_safety_input_t *in) { in->drive_tpdo_stale[1] = true; }
 static void m_missed(gard_fw_safety_input_t *in) { in->tick_gap_us = 2600u; }
+static void m_late(gard_fw_safety_input_t *in) { in->tick_gap_us = 2000u; }
 static void m_overrun(gard_fw_safety_input_t *in) { in->tick_duration_us = 900u; }
 
 static void test_each_fault(void)
@@ -140,6 +143,9 @@ static void test_each_fault(void)
     fault_case("can tx", m_tx, m_tx_still, B(CAN_TX), 1);
     fault_case("bus off", m_busoff, m_busoff, B(CAN_BUS_OFF), 1);
     fault_case("limit switch", m_switch, NULL, B(LIMIT_SWITCH), 1);
+    fault_case("limit switch engaged inside", m_switch, m_switch_inside, B(LIMIT_SWITCH), 1);
+    fault_case("drive tpdo stale", m_comm, m_tpdo_stale, B(DRIVE_COMM), 1);
+    fault_case("tick rate lost", m_late, m_late, B(TICK_MISSED), 3);
     fault_case("tick missed", m_missed, NULL, B(TICK_MISSED), 1);
     fault_case("tick overrun", m_overrun, NULL, B(TICK_OVERRUN), 1);
 }
@@ -210,6 +216,99 @@ static void test_filters_and_thresholds(void)
     in.homed = false;
     in.pos_mm[0] = -50.0f;
     CHECK_EQ(update(&s, &in) & B(SOFT_LIMIT), 0u);
+}
+
+static void test_stop_check_switch_and_ticks(void)
+{
+    gard_fw_safety_t s;
+    gard_fw_safety_input_t in;
+    int k;
+    /* 160 mm/s toward +x: 8 mm before the limit the axis can still stop
+     * (1600 mm/s^2 after 4 ms), 7 mm before it cannot: FOLLOWING at once */
+    setup(&s);
+    in = nominal(0u);
+    in.pos_mm[0] = 640.0f;
+    in.enc_vel_mm_s[0] = in.cmd_vel_mm_s[0] = in.drive_vel_mm_s[0] = 160.0f;
+    CHECK_EQ(update(&s, &in), 0u);
+    in.now_us = 1000u;
+    in.pos_mm[0] = 641.0f;
+    CHECK_EQ(update(&s, &in), B(FOLLOWING));
+    /* the same toward -y */
+    setup(&s);
+    in = nominal(0u);
+    in.pos_mm[1] = 9.0f;
+    in.enc_vel_mm_s[1] = in.cmd_vel_mm_s[1] = in.drive_vel_mm_s[1] = -160.0f;
+    CHECK_EQ(update(&s, &in), B(FOLLOWING));
+    /* away from the limit: nothing */
+    setup(&s);
+    in = nominal(0u);
+    in.pos_mm[0] = 647.0f;
+    in.enc_vel_mm_s[0] = in.cmd_vel_mm_s[0] = in.drive_vel_mm_s[0] = -160.0f;
+    CHECK_EQ(update(&s, &in), 0u);
+    /* a drive that follows the braking curve (800 mm/s^2, 3 mm/s late) does
+     * not trip it (the 50 ms filter is switched off here) */
+    {
+        gard_fw_safety_config_t c;
+        gard_fw_safety_config_default(&c);
+        c.following_time_us = 100000000u;
+        CHECK_EQ(gard_fw_safety_init(&s, &c), GARD_FW_OK);
+    }
+    {
+        double pos = 600.0;
+        for (k = 0; k < 2000 && pos < 648.0; k++) {
+            double d = 648.0 - pos;
+            double v = sqrt(2.0 * 800.0 * d) + 3.0;
+            if (v > 160.0) {
+                v = 160.0;
+            }
+            in = nominal((uint64_t)k * 1000u);
+            in.pos_mm[0] = (float)pos;
+            in.enc_vel_mm_s[0] = in.cmd_vel_mm_s[0] = in.drive_vel_mm_s[0] = (float)v;
+            CHECK_EQ(update(&s, &in) & B(FOLLOWING), 0u);
+            pos += v * 0.001;
+        }
+    }
+    /* an engaged switch with the axis beyond the soft limit (really on it) or
+     * not homed is not a persisting cause: homing backs off it */
+    setup(&s);
+    in = nominal(0u);
+    m_switch(&in);
+    update(&s, &in);
+    CHECK((s.latched & B(LIMIT_SWITCH)) != 0u);
+    in.axis_homed[0] = true;
+    in.pos_mm[0] = 1.4f;
+    in.enc_vel_mm_s[0] = 0.0f;
+    update(&s, &in);
+    CHECK_EQ(s.persisting & B(LIMIT_SWITCH), 0u);
+    in.pos_mm[0] = 50.0f;
+    update(&s, &in);
+    CHECK((s.persisting & B(LIMIT_SWITCH)) != 0u);
+    in.axis_homed[0] = false;
+    update(&s, &in);
+    CHECK_EQ(s.persisting & B(LIMIT_SWITCH), 0u);
+    /* one lost tick at a time is tolerated, even often; three in a row is not */
+    setup(&s);
+    for (k = 0; k < 100; k++) {
+        in = nominal((uint64_t)k * 1000u);
+        in.tick_gap_us = (k % 2 == 0) ? 2000u : 1000u;
+        CHECK_EQ(update(&s, &in), 0u);
+    }
+    for (k = 0; k < 2; k++) {
+        in.tick_gap_us = 2000u;
+        CHECK_EQ(update(&s, &in), 0u);
+    }
+    CHECK_EQ(update(&s, &in), B(TICK_MISSED));
+    CHECK((s.persisting & B(TICK_MISSED)) != 0u);
+    /* back on time: the cause is gone after one tick */
+    in.tick_gap_us = 1000u;
+    update(&s, &in);
+    CHECK_EQ(s.persisting, 0u);
+    CHECK_EQ(gard_fw_safety_reset(&s, 0u), GARD_FW_OK);
+    /* 1.5 periods exactly is not late */
+    for (k = 0; k < 10; k++) {
+        in.tick_gap_us = 1500u;
+        CHECK_EQ(update(&s, &in), 0u);
+    }
 }
 
 static void test_root_cause_and_events(void)
@@ -358,6 +457,7 @@ int main(void)
     RUN(test_nominal_is_quiet);
     RUN(test_each_fault);
     RUN(test_filters_and_thresholds);
+    RUN(test_stop_check_switch_and_ticks);
     RUN(test_root_cause_and_events);
     RUN(test_update_rejects_nan);
     RUN(test_init_rejects);
