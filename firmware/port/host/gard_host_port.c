@@ -50,9 +50,17 @@ static int32_t host_can_receive(void *ctx, gard_hal_can_frame_t *frame)
 {
     gard_host_port_t *p = port_of(ctx);
     if (p->rx_i >= p->rx_n) {
+        /* The emulator does not run while C runs (only inside delay_us, which
+         * moves now_us): a queue seen empty at this time is still empty. */
+        if (p->rx_empty_at == p->now_us + 1u) {
+            return 0;
+        }
         const int32_t n = gard_py_can_fill(p->py, p->rx, GARD_HOST_RX_BATCH);
         p->rx_i = 0u;
         p->rx_n = n > 0 ? (uint32_t)n : 0u;
+        if (n >= 0 && (uint32_t)n < GARD_HOST_RX_BATCH) {
+            p->rx_empty_at = p->now_us + 1u;
+        }
         if (p->rx_n == 0u) {
             return n < 0 ? n : 0;
         }
@@ -108,4 +116,5 @@ void gard_host_port_init(gard_host_port_t *port, void *py)
     port->py = py;
     port->rx_n = 0u;
     port->rx_i = 0u;
+    port->rx_empty_at = 0u;
 }

@@ -26,6 +26,7 @@ typedef struct gard_host_port {
      * hands over every pending frame (time does not pass inside a tick). */
     gard_hal_can_frame_t rx[GARD_HOST_RX_BATCH];
     uint32_t rx_n, rx_i;
+    uint64_t rx_empty_at;  /* time at which the emulator's queue was seen empty, +1 (0: never) */
 } gard_host_port_t;
 
 /* Fill port->hal with the host implementations; port->py = py. */
