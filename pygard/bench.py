@@ -206,13 +206,16 @@ def target_figures(build_dir="build/stm32f405") -> dict:
         out["budget_ok"] = rep["ok"]
     smoke = root / build_dir / "target-smoke.txt"
     if smoke.exists():
-        m = re.search(r"AAN soft boundary, (\d+) steps: (\d+) us in all", smoke.read_text())
+        m = re.search(r"AAN soft boundary, (\d+) steps: (\d+) us in all, worst step (\d+) us", smoke.read_text())
         if m:
-            steps, us = int(m.group(1)), int(m.group(2))
+            steps, us, worst = int(m.group(1)), int(m.group(2)), int(m.group(3))
             instr = us * 1000 / 8 / steps  # icount shift=3: 8 ns per instruction
             out["core_step_instructions_mean"] = instr
+            out["core_step_instructions_worst"] = worst * 1000 / 8  # 1 us resolution = 125 instructions
             out["core_step_fraction_of_1khz_tick_at_168mhz"] = instr / 168e6 / 1e-3
-    out["tick_instructions_worst"] = None  # not measured yet: needs a per-tick count under QEMU
+    # The whole firmware tick (CAN, ADCs, supervisor) is not counted yet; the
+    # core step above is the part that depends on the map.
+    out["tick_instructions_worst"] = None
     return out
 
 

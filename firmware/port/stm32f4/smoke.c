@@ -235,11 +235,16 @@ static void probe_core(gard_port_core_t *core)
     in.force_n[1] = 2.0f;
     in.dt_s = 0.001f;
     t0 = gard_port_us32();
+    uint32_t worst_us = 0u;
     for (i = 0u; i < PROBE_STEPS; i++) {
+        /* per-step time too: with -icount shift=3 one us is 125 instructions */
+        const uint32_t s0 = gard_port_us32();
         if (gard_ctrl_step(&s_probe, &in, &out) != GARD_OK || !isfinite(out.v_mm_s[0]) ||
             !isfinite(out.v_mm_s[1])) {
             bad++;
         }
+        const uint32_t s1 = gard_port_us32() - s0;
+        worst_us = s1 > worst_us ? s1 : worst_us;
         in_zone += (out.flags & GARD_FLAG_IN_ZONE) != 0u ? 1u : 0u;
         in.pos_mm[0] += out.v_mm_s[0] * in.dt_s;
         in.pos_mm[1] += out.v_mm_s[1] * in.dt_s;
@@ -251,7 +256,9 @@ static void probe_core(gard_port_core_t *core)
     put_u(PROBE_STEPS);
     put_s(" steps: ");
     put_us(step_us);
-    put_s(" in all, ");
+    put_s(" in all, worst step ");
+    put_us(worst_us);
+    put_s(", ");
     put_u(in_zone);
     put_s(" in the zone, end at (");
     put_mm(in.pos_mm[0]);
