@@ -142,6 +142,7 @@ class GardDevice:
         self.emcy: list = []
         self.on_fault: Optional[Callable] = None
         self._pending_fault = None
+        self._heartbeat = None  # the PC's heartbeat task (start_heartbeat)
         network.subscribe(0x180 + node_id, self._tpdo1)
         network.subscribe(0x280 + node_id, self._tpdo2)
         network.subscribe(0x380 + node_id, self._tpdo3)
@@ -161,6 +162,7 @@ class GardDevice:
         return dev
 
     def close(self) -> None:
+        self.stop_heartbeat()
         if getattr(self, "_owns_network", False):
             self.network.disconnect()
 
@@ -242,6 +244,41 @@ class GardDevice:
     def check_faults(self) -> None:
         """Raise the last EMCY fault not yet reported (faults are also events: on_fault)."""
         self._raise_pending_fault()
+
+    # -- the PC's heartbeat (device 0x1016) --------------------------------------------------
+    def start_heartbeat(self, node_id: int = 0x7F, period_s: float = 0.1,
+                        consumer_ms: Optional[int] = None) -> None:
+        """Send this PC's heartbeat (0x700 + node_id, state operational) every
+        ``period_s`` and make the device watch it (0x1016:1): a mode running
+        when no heartbeat came within ``consumer_ms`` of *device* time is a
+        HOST_LINK fault (protective stop); outside RUNNING it is only
+        reported (0x2503 bit 5, ``host_heartbeat_missing``). Default:
+        10 periods, right when the device runs in real time. An emulator
+        paced ``factor`` times faster than the wall clock (EmulatedBench)
+        needs it given, e.g. ``consumer_ms=int(5 * period_s * 1000 * factor)``."""
+        if not 1 <= node_id <= 0x7F or node_id in (self.node_id, 1, 2):
+            raise GardInvalidArgument(f"PC node id {node_id:#x}: 1..0x7F, not the controller's or a drive's")
+        if not period_s > 0:
+            raise GardInvalidArgument(f"heartbeat period {period_s} s must be > 0")
+        if consumer_ms is None:
+            consumer_ms = int(round(10 * period_s * 1000))
+        if not 0 < int(consumer_ms) <= 0xFFFF:
+            raise GardInvalidArgument(f"consumer time {consumer_ms} ms: 1..65535")
+        self.stop_heartbeat()
+        self._heartbeat = self.network.send_periodic(0x700 + node_id, bytes([0x05]), period_s)
+        self.write(0x1016, 1, "I", (node_id << 16) | int(consumer_ms))
+
+    def stop_heartbeat(self) -> None:
+        """Stop sending the PC's heartbeat (the device keeps watching: this is
+        how a PC that died looks). No-op when none is running."""
+        task, self._heartbeat = getattr(self, "_heartbeat", None), None
+        if task is not None:
+            task.stop()
+
+    @property
+    def host_heartbeat_missing(self) -> bool:
+        """The device misses the PC's heartbeat (0x2503 bit 5)."""
+        return bool(self.read(0x2503, 0, "B") & 0x20)
 
     # -- commands ------------------------------------------------------------------------
     def _command(self, code: int, raise_faults: bool = True) -> None:

@@ -115,3 +115,38 @@ def test_bad_input_gets_the_documented_abort_and_changes_nothing(dev):
     dev.set_limits(max_speed_mm_s=100.0)  # allowed in READY
     assert dev.get_limit("max_speed_mm_s") == pytest.approx(100.0)
     assert dev.map_info() == before
+
+
+def test_pc_heartbeat_loss_in_a_mode_is_a_host_link_fault(dev):
+    """The device consumes the PC's heartbeat (0x1016): a running mode ends in
+    a protective stop with HOST_LINK when the PC goes silent, the reset is
+    refused until it is back. The emulator runs `factor` times faster than the
+    wall clock: the consumer time is given in device time."""
+    dev.wait_state("ready", timeout_s=10)
+    factor = 5.0
+    period_s = 0.05
+    consumer_ms = int(10 * period_s * 1000 * factor)  # 0.5 s wall
+    try:
+        dev.start_heartbeat(period_s=period_s, consumer_ms=consumer_ms)
+        assert dev.read(0x1016, 1, "I") == (0x7F << 16) | consumer_ms
+        dev.run("transparent")
+        dev.record(1.0)  # 2 consumer times with the PC alive: still running
+        assert dev.state == "running" and not dev.host_heartbeat_missing
+        dev.stop_heartbeat()  # the PC dies
+        dev.wait_state("protective_stop", timeout_s=5)
+        assert "host_link" in dev.faults
+        with pytest.raises(GardDeviceError):
+            dev.check_faults()
+        assert dev.host_heartbeat_missing
+        with pytest.raises(GardDeviceError) as e:
+            dev.reset_fault()  # refused while the heartbeat is still missing
+        assert e.value.abort_code == 0x08000022 and dev.state == "protective_stop"
+        dev.start_heartbeat(period_s=period_s, consumer_ms=consumer_ms)
+        dev.record(0.3)
+        assert not dev.host_heartbeat_missing
+        dev.reset_fault()
+        dev.wait_state("ready", timeout_s=10)
+        assert dev.faults == []
+    finally:
+        dev.write(0x1016, 1, "I", 0, raise_faults=False)  # off again for the tests that follow
+        dev.stop_heartbeat()

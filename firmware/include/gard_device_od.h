@@ -1,7 +1,8 @@
 /*
  * gard_device_od.h - the host link: the firmware as CANopen node 0x10
  * (docs/device-od.md, firmware/gard.eds). Object dictionary, SDO server,
- * NMT slave, heartbeat producer, EMCY producer, TPDO1..4 and RPDO1..2.
+ * NMT slave, heartbeat producer, heartbeat consumer of the PC (0x1016),
+ * EMCY producer, TPDO1..5 and RPDO1..2.
  *
  * The link is part of gard_fw_t (fw->link) and is driven by the device:
  * gard_fw_link_on_frame() from the CAN receive loop (SDO requests 0x610,
@@ -74,6 +75,12 @@ typedef struct gard_fw_link {
     uint32_t rpdo_rejected;
     int32_t last_cmd;
     uint32_t frames_in, frames_out;
+    /* heartbeat consumer of the PC (0x1016:1): bits 16..23 its node id,
+     * bits 0..15 the consumer time in ms; node or time 0 = off */
+    uint32_t host_consumer;
+    uint64_t host_hb_us;         /* last PC heartbeat, or when 0x1016:1 was written */
+    uint32_t host_heartbeats;    /* PC heartbeats received (diagnostics) */
+    bool host_missing;           /* set by gard_fw_link_host_check (0x2503 bit 5) */
 } gard_fw_link_t;
 
 struct gard_fw;
@@ -91,6 +98,13 @@ int32_t gard_fw_link_on_frame(struct gard_fw *fw, const gard_hal_can_frame_t *f,
  * TPDOs, SDO timeout abort). Returns the count (<= cap), EINVAL on NULL. */
 int32_t gard_fw_link_tick(struct gard_fw *fw, uint64_t now_us, gard_hal_can_frame_t *out,
                           uint32_t cap);
+
+/* The PC heartbeat consumer (0x1016:1): true if it is on and no heartbeat
+ * 0x700 + pc_node arrived within the consumer time (counted from the last
+ * one, or from the write of 0x1016:1); stores the result in
+ * l->host_missing. The device calls it once a tick and raises HOST_LINK
+ * when it is true in RUNNING. false (nothing changed) on NULL. */
+bool gard_fw_link_host_check(gard_fw_link_t *l, uint64_t now_us);
 
 /* The object dictionary callbacks the SDO server uses (ctx = gard_fw_t *);
  * exposed for tests and the fuzzer. Return 0 or an SDO abort code. */

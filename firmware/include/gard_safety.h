@@ -45,7 +45,9 @@ typedef enum gard_fw_fault {
     GARD_FW_FAULT_HOMING,          /* homing alarm                            */
     GARD_FW_FAULT_TICK_MISSED,     /* tick came too late (ticks missed)       */
     GARD_FW_FAULT_TICK_OVERRUN,    /* tick took too long / re-entered         */
-    GARD_FW_FAULT_HOST_LINK,       /* service jog not refreshed (dead man)    */
+    GARD_FW_FAULT_HOST_LINK,       /* jog not refreshed (dead man), or the PC
+                                    * heartbeat (0x1016) lost in RUNNING;
+                                    * persists while it is still missing     */
     GARD_FW_FAULT_MOTION,          /* motion source failed / non-finite       */
     GARD_FW_FAULT_EXTERNAL,        /* stop requested by the host              */
     GARD_FW_FAULT_COUNT

@@ -128,6 +128,7 @@ static uint8_t status_flags(const gard_fw_t *fw)
                            ? 8u
                            : 0u));
     f = (uint8_t)(f | ((fw->link.upload_len != 0u && !fw->link.upload_committed) ? 16u : 0u));
+    f = (uint8_t)(f | (fw->link.host_missing ? 32u : 0u));
     return f;
 }
 
@@ -168,10 +169,32 @@ uint8_t gard_fw_link_error_register(uint32_t latched)
 
 /* ---- init / attach ------------------------------------------------------ */
 
+static uint8_t host_node(const gard_fw_link_t *l)
+{
+    return (uint8_t)((l->host_consumer >> 16) & 0xFFu);
+}
+
+static uint32_t host_ms(const gard_fw_link_t *l)
+{
+    return l->host_consumer & 0xFFFFu;
+}
+
+bool gard_fw_link_host_check(gard_fw_link_t *l, uint64_t now_us)
+{
+    if (l == NULL) {
+        return false;
+    }
+    l->host_missing = host_node(l) != 0u && host_ms(l) != 0u &&
+                      gard_fw_elapsed_us(now_us, l->host_hb_us) > host_ms(l) * 1000u;
+    return l->host_missing;
+}
+
 static void comm_defaults(gard_fw_link_t *l)
 {
     uint32_t k;
     l->nmt = GARD_CO_STATE_OPERATIONAL; /* self-starting: the firmware is the bus master */
+    l->host_consumer = 0u;              /* 0x1016:1 default: off */
+    l->host_missing = false;
     for (k = 0u; k < GARD_FW_LINK_TPDOS; k++) {
         l->event_ms[k] = GARD_FW_LINK_EVENT_MS;
         l->tpdo_next_us[k] = 0u;
@@ -345,6 +368,9 @@ static uint32_t read_value(const gard_fw_t *fw, uint16_t index, uint8_t sub, uin
         gard_co_put_u32(v, l->history[sub - 1u]);
         return A_OK;
     case 0x1014u: gard_co_put_u32(v, GARD_CO_COB_EMCY + l->node); return A_OK;
+    case 0x1016u:
+        if (sub == 0u) { v[0] = 1u; } else { gard_co_put_u32(v, l->host_consumer); }
+        return A_OK;
     case 0x1017u: gard_co_put_u16(v, fw->can.cfg.own_heartbeat_ms); return A_OK;
     case 0x1018u: {
         static const uint32_t id[5] = {4u, 0u, 0x47415244u, 0x00010000u, 1u};
@@ -961,6 +987,21 @@ uint32_t gard_fw_od_write(void *ctx, uint16_t index, uint8_t sub, uint32_t offse
         }
         l->history_n = 0u;
         return A_OK;
+    case 0x1016u: {
+        /* the PC's heartbeat: node id 0 or time 0 = off; not a node of
+         * this bus (the controller, the drives) and no reserved bits */
+        uint32_t v = gard_co_get_u32(data);
+        uint8_t node = (uint8_t)((v >> 16) & 0xFFu);
+        if ((v & 0xFF000000u) != 0u || node > 0x7Fu ||
+            (node != 0u && (node == l->node || node == fw->can.cfg.node[0] ||
+                            node == fw->can.cfg.node[1]))) {
+            return GARD_SDO_ABORT_VALUE;
+        }
+        l->host_consumer = v;
+        l->host_hb_us = fw->hal->now_us(fw->hal->ctx); /* the time runs from now */
+        l->host_missing = false;
+        return A_OK;
+    }
     case 0x1017u: {
         /* the drives consume this heartbeat (0x1016): it cannot be turned
          * off and must stay below their consumer time */
@@ -1121,6 +1162,13 @@ int32_t gard_fw_link_on_frame(gard_fw_t *fw, const gard_hal_can_frame_t *f, uint
         }
         fw->can.own_state = l->nmt;
         return 0; /* the CiA 402 master may look at NMT frames too */
+    }
+    if (host_node(l) != 0u && f->id == GARD_CO_COB_HEARTBEAT + (uint32_t)host_node(l)) {
+        if (f->dlc >= 1u) { /* any NMT state of the PC, boot-up too: it is there */
+            l->host_hb_us = now_us;
+            l->host_heartbeats++;
+        }
+        return 1;
     }
     if (f->id == GARD_CO_COB_SDO_RX + l->node) {
         l->frames_in++;

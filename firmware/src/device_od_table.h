@@ -19,6 +19,8 @@ static const gard_od_entry_t gard_od_table[] = {
     {0x1009u, 0u, GARD_OD_VSTR, GARD_OD_RO}, /* Manufacturer hardware version */
     {0x100Au, 0u, GARD_OD_VSTR, GARD_OD_RO}, /* Manufacturer software version */
     {0x1014u, 0u, GARD_OD_U32, GARD_OD_RO}, /* COB-ID EMCY */
+    {0x1016u, 0u, GARD_OD_U8, GARD_OD_RO}, /* highest sub-index */
+    {0x1016u, 1u, GARD_OD_U32, GARD_OD_RW}, /* Consumer heartbeat time 1 */
     {0x1017u, 0u, GARD_OD_U16, GARD_OD_RW}, /* Producer heartbeat time */
     {0x1018u, 0u, GARD_OD_U8, GARD_OD_RO}, /* highest sub-index */
     {0x1018u, 1u, GARD_OD_U32, GARD_OD_RO}, /* Vendor-ID */

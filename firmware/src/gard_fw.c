@@ -342,11 +342,22 @@ static void start_configuring(gard_fw_t *fw, uint64_t now_us)
     go(fw, GARD_FW_STATE_CONFIGURING, now_us);
 }
 
+/* Latched faults whose cause persists, HOST_LINK included: latched while
+ * the PC heartbeat (0x1016) is still missing. */
+static uint32_t persisting(const gard_fw_t *fw)
+{
+    uint32_t p = fw->safety.persisting;
+    if ((fw->safety.latched & BIT(GARD_FW_FAULT_HOST_LINK)) != 0u && fw->link.host_missing) {
+        p |= BIT(GARD_FW_FAULT_HOST_LINK);
+    }
+    return p;
+}
+
 static void refuse_reset(gard_fw_t *fw)
 {
     fw->reset_pending = false;
     fw->last_reset = GARD_FW_ESTATE;
-    fw->reset_refused = fw->safety.persisting;
+    fw->reset_refused = persisting(fw);
     fw->drive_enable = false;
 }
 
@@ -478,6 +489,10 @@ static void step_state(gard_fw_t *fw, uint64_t now_us, float v_req[GARD_FW_AXES]
             raise_fault(fw, GARD_FW_FAULT_HOST_LINK, now_us);
             break;
         }
+        if (fw->link.host_missing) { /* the PC is gone (0x1016) */
+            raise_fault(fw, GARD_FW_FAULT_HOST_LINK, now_us);
+            break;
+        }
         force_xy[0] = fw->force_n[0];
         force_xy[1] = fw->force_n[1];
         if (gard_fw_motion_step(&fw->motion, fw->pos_mm, fw->vel_mm_s, force_xy, dt, v_req,
@@ -508,7 +523,8 @@ static void step_state(gard_fw_t *fw, uint64_t now_us, float v_req[GARD_FW_AXES]
             }
         } else if (!drive_faulted(fw, 0u) && !drive_faulted(fw, 1u)) {
             uint32_t latched = fw->safety.latched;
-            if (gard_fw_safety_reset(&fw->safety, 0u) == GARD_FW_OK) {
+            if ((persisting(fw) & BIT(GARD_FW_FAULT_HOST_LINK)) == 0u &&
+                gard_fw_safety_reset(&fw->safety, 0u) == GARD_FW_OK) {
                 finish_reset(fw, latched, now_us);
             } else {
                 refuse_reset(fw);
@@ -599,6 +615,7 @@ gard_fw_status_t gard_fw_tick(gard_fw_t *fw)
 
     /* 1-2. inputs */
     receive(fw, now);
+    (void)gard_fw_link_host_check(&fw->link, now);
     (void)gard_fw_ads1232_poll(&fw->adc, now);
     measure(fw, now);
 
@@ -811,12 +828,13 @@ gard_fw_status_t gard_fw_reset_fault(gard_fw_t *fw)
     if (fw->reset_pending) {
         return GARD_FW_OK;
     }
-    if ((fw->safety.persisting & ~BIT(GARD_FW_FAULT_DRIVE_FAULT)) != 0u) {
+    now = fw->hal->now_us(fw->hal->ctx);
+    (void)gard_fw_link_host_check(&fw->link, now);
+    if ((persisting(fw) & ~BIT(GARD_FW_FAULT_DRIVE_FAULT)) != 0u) {
         fw->last_reset = GARD_FW_ESTATE;
-        fw->reset_refused = fw->safety.persisting;
+        fw->reset_refused = persisting(fw);
         return GARD_FW_ESTATE;
     }
-    now = fw->hal->now_us(fw->hal->ctx);
     /* The statuswords decide a pending drive reset only while they are
      * fresh. A drive that lost communication (or a master that is not
      * operational) is configured again, and CONFIGURING fault-resets a

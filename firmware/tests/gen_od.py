@@ -39,6 +39,8 @@ var(0x1008, "Manufacturer device name", VSTR, "ro", "GARD controller")
 var(0x1009, "Manufacturer hardware version", VSTR, "ro", "emulated")
 var(0x100A, "Manufacturer software version", VSTR, "ro", "gard-fw 0.1")
 var(0x1014, "COB-ID EMCY", U32, "ro", 0x90)
+# the PC's heartbeat: bits 16..23 its node id, 0..15 the time in ms; 0 = off
+rec(0x1016, "Consumer heartbeat time", [("Consumer heartbeat time 1", U32, "rw", 0)], array=True)
 var(0x1017, "Producer heartbeat time", U16, "rw", 100, 0, 60000)
 rec(0x1018, "Identity object", [("Vendor-ID", U32, "ro", 0), ("Product code", U32, "ro", 0x47415244),
                                  ("Revision number", U32, "ro", 0x00010000), ("Serial number", U32, "ro", 1)])

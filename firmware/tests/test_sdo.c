@@ -1,6 +1,7 @@
 /* test_sdo.c - the host link (node 0x10): byte-exact SDO exchanges against
  * the object dictionary of docs/device-od.md, map upload and commit, abort
- * codes, the clinician-limit state rules, EMCY / TPDO / RPDO. */
+ * codes, the clinician-limit state rules, EMCY / TPDO / RPDO, the PC
+ * heartbeat consumer (0x1016). */
 #include <string.h>
 
 #include "fake_hal.h"
@@ -693,6 +694,161 @@ static void test_emcy_tpdo_rpdo(void)
     }
 }
 
+/* The PC's heartbeat (0x1016:1 = node 0x7F, 500 ms) through the receive
+ * path of the tick. */
+static void pc_heartbeat(void)
+{
+    gard_hal_can_frame_t hb;
+    memset(&hb, 0, sizeof(hb));
+    hb.id = 0x77Fu;
+    hb.dlc = 1u;
+    hb.data[0] = 0x05u;
+    fake_rx_push(&F, &hb);
+}
+
+/* ticks with a PC heartbeat every `period` (0 = none); the first tick at
+ * which the state became PROTECTIVE_STOP, or -1 */
+static int run_ticks(int n, int period)
+{
+    int k;
+    for (k = 1; k <= n; k++) {
+        if (period != 0 && (k % period) == 0) {
+            pc_heartbeat();
+        }
+        tick();
+        if (FW.state == GARD_FW_STATE_PROTECTIVE_STOP) {
+            return k;
+        }
+    }
+    return -1;
+}
+
+static void test_host_heartbeat_consumer(void)
+{
+    const uint8_t w[8] = {0x23u, 0x16u, 0x10u, 0x01u, 0xF4u, 0x01u, 0x7Fu, 0x00u};
+    const uint8_t w_ok[8] = {0x60u, 0x16u, 0x10u, 0x01u, 0u, 0u, 0u, 0u};
+    const uint8_t r1[8] = {0x40u, 0x16u, 0x10u, 0x01u, 0u, 0u, 0u, 0u};
+    const uint8_t r1_ok[8] = {0x43u, 0x16u, 0x10u, 0x01u, 0xF4u, 0x01u, 0x7Fu, 0x00u};
+    const uint8_t r0[8] = {0x40u, 0x16u, 0x10u, 0x00u, 0u, 0u, 0u, 0u};
+    const uint8_t r0_ok[8] = {0x4Fu, 0x16u, 0x10u, 0x00u, 0x01u, 0u, 0u, 0u};
+    uint32_t v = 1u;
+    int k, t, emcy = 0;
+    setup_ready();
+    CHECK_EQ(rd(0x1016u, 1u, &v), 0u);                       /* default: off */
+    CHECK_EQ(v, 0u);
+    /* the PC cannot be a node of this bus; reserved bits, node > 127, size */
+    CHECK_EQ(wr(0x1016u, 1u, 0x001001F4u, 4u), 0x06090030u);
+    CHECK_EQ(wr(0x1016u, 1u, 0x000101F4u, 4u), 0x06090030u);
+    CHECK_EQ(wr(0x1016u, 1u, 0x000201F4u, 4u), 0x06090030u);
+    CHECK_EQ(wr(0x1016u, 1u, 0x008001F4u, 4u), 0x06090030u);
+    CHECK_EQ(wr(0x1016u, 1u, 0x017F01F4u, 4u), 0x06090030u);
+    CHECK_EQ(wr(0x1016u, 1u, 0x01F4u, 2u), 0x06070010u);
+    CHECK_EQ(wr(0x1016u, 0u, 2u, 1u), 0x06010002u);
+    CHECK_EQ(wr(0x1016u, 2u, 0u, 4u), 0x06090011u);
+    CHECK_EQ(rd(0x1016u, 1u, &v), 0u);
+    CHECK_EQ(v, 0u);                                         /* nothing changed */
+    /* byte-exact write and read back: node 0x7F, 500 ms */
+    CHECK_EQ(sdo(w), 1);
+    CHECK(memcmp(R.data, w_ok, 8u) == 0);
+    CHECK_EQ(R.id, 0x590u);
+    CHECK_EQ(sdo(r1), 1);
+    CHECK(memcmp(R.data, r1_ok, 8u) == 0);
+    CHECK_EQ(sdo(r0), 1);
+    CHECK(memcmp(R.data, r0_ok, 8u) == 0);
+
+    /* RUNNING with heartbeats every 100 ms: fine for 3 s */
+    CHECK_EQ(wr(0x2011u, 0u, 2u, 1u), 0u);                   /* transparent */
+    CHECK_EQ(FW.state, GARD_FW_STATE_RUNNING);
+    CHECK_EQ(run_ticks(3000, 100), -1);
+    CHECK_EQ(FW.safety.latched, 0u);
+    CHECK(FW.link.host_heartbeats >= 29u);
+    CHECK_EQ(rd(0x2503u, 0u, &v), 0u);
+    CHECK_EQ(v & 32u, 0u);
+    /* silence: HOST_LINK just after 500 ms without a heartbeat, EMCY 0x8100 */
+    pc_heartbeat();
+    tick();
+    fake_tx_clear(&F);
+    t = run_ticks(1000, 0);
+    CHECK(t >= 500 && t <= 502);
+    CHECK_EQ(FW.safety.first, GARD_FW_FAULT_HOST_LINK);
+    CHECK_EQ(FW.safety.latched, GARD_FW_FAULT_BIT(GARD_FW_FAULT_HOST_LINK));
+    CHECK_EQ(FW.drive_enable, false);
+    tick();
+    for (k = 0; k < F.tx_n; k++) {
+        if (F.tx[k].id == 0x090u) {
+            CHECK_EQ(gard_co_get_u16(&F.tx[k].data[0]), 0x8100u);
+            CHECK_EQ(F.tx[k].data[2], 0x11u);
+            CHECK_EQ(F.tx[k].data[3], (uint8_t)GARD_FW_FAULT_HOST_LINK);
+            emcy++;
+        }
+    }
+    CHECK_EQ(emcy, 1);
+    CHECK_EQ(rd(0x2503u, 0u, &v), 0u);
+    CHECK_EQ(v & 32u, 32u);                                  /* reported missing */
+    /* reset refused while the PC is still silent */
+    CHECK_EQ(wr(0x2010u, 0u, 4u, 1u), 0x08000022u);
+    CHECK_EQ(FW.reset_refused & GARD_FW_FAULT_BIT(GARD_FW_FAULT_HOST_LINK),
+             GARD_FW_FAULT_BIT(GARD_FW_FAULT_HOST_LINK));
+    CHECK_EQ(FW.state, GARD_FW_STATE_PROTECTIVE_STOP);
+    /* the PC is back: reset accepted, READY */
+    pc_heartbeat();
+    tick();
+    CHECK_EQ(rd(0x2503u, 0u, &v), 0u);
+    CHECK_EQ(v & 32u, 0u);
+    CHECK_EQ(wr(0x2010u, 0u, 4u, 1u), 0u);
+    for (k = 0; k < 3000 && FW.state != GARD_FW_STATE_READY; k++) {
+        if ((k % 100) == 0) {
+            pc_heartbeat();
+        }
+        tick();
+    }
+    CHECK_EQ(FW.state, GARD_FW_STATE_READY);
+    CHECK_EQ(FW.safety.latched, 0u);
+
+    /* READY: a silent PC is no fault, only the status bit */
+    CHECK_EQ(run_ticks(2000, 0), -1);
+    CHECK_EQ(FW.state, GARD_FW_STATE_READY);
+    CHECK_EQ(FW.safety.latched, 0u);
+    CHECK_EQ(rd(0x2503u, 0u, &v), 0u);
+    CHECK_EQ(v & 32u, 32u);
+    /* a mode started without a PC heartbeat trips at the next tick */
+    CHECK_EQ(wr(0x2011u, 0u, 2u, 1u), 0u);
+    CHECK_EQ(run_ticks(2, 0), 1);
+    CHECK_EQ(FW.safety.first, GARD_FW_FAULT_HOST_LINK);
+    /* off (time 0; node 0 too), writable in every state, also PROTECTIVE_STOP */
+    CHECK_EQ(wr(0x1016u, 1u, 0x007F0000u, 4u), 0u);
+    tick();
+    CHECK_EQ(rd(0x2503u, 0u, &v), 0u);
+    CHECK_EQ(v & 32u, 0u);
+    CHECK_EQ(wr(0x2010u, 0u, 4u, 1u), 0u);
+    CHECK(until_state(GARD_FW_STATE_READY, 3000) > 0);
+    CHECK_EQ(wr(0x2011u, 0u, 2u, 1u), 0u);
+    CHECK_EQ(run_ticks(2000, 0), -1);                        /* off: no fault */
+    CHECK_EQ(wr(0x1016u, 1u, 0x000001F4u, 4u), 0u);          /* node 0: off */
+    CHECK_EQ(run_ticks(1000, 0), -1);
+    /* enabled while RUNNING: the time runs from the write */
+    CHECK_EQ(wr(0x1016u, 1u, 0x007F00C8u, 4u), 0u);          /* 200 ms */
+    CHECK_EQ(FW.state, GARD_FW_STATE_RUNNING);
+    t = run_ticks(1000, 0);
+    CHECK(t >= 199 && t <= 202);
+    CHECK_EQ(FW.safety.first, GARD_FW_FAULT_HOST_LINK);
+    /* NMT reset communication: back to the default (off) */
+    {
+        gard_hal_can_frame_t q;
+        uint8_t n = 0u;
+        memset(&q, 0, sizeof(q));
+        q.id = 0x000u;
+        q.dlc = 2u;
+        q.data[0] = 0x82u;
+        q.data[1] = 0x10u;
+        (void)gard_fw_link_on_frame(&FW, &q, NOW(), &R, &n);
+        CHECK_EQ(rd(0x1016u, 1u, &v), 0u);
+        CHECK_EQ(v, 0u);
+    }
+    CHECK_EQ(gard_fw_link_host_check(NULL, 0u), false);
+    CHECK_EQ(gard_fw_link_host_check(&FW.link, NOW()), false);
+}
+
 static void test_api_validation(void)
 {
     setup();
@@ -721,6 +877,7 @@ int main(void)
     RUN(test_limits_state_rules);
     RUN(test_map_edit_runtime);
     RUN(test_emcy_tpdo_rpdo);
+    RUN(test_host_heartbeat_consumer);
     RUN(test_api_validation);
     return test_summary("sdo");
 }
