@@ -40,6 +40,7 @@ FLAGS = {
     "bad_input": 1 << 8,
     "reversed": 1 << 9,
     "vlp_waiting": 1 << 10,
+    "free": 1 << 11,
 }
 
 

@@ -114,7 +114,7 @@ class Telemetry:
     mode: np.ndarray
     fault: np.ndarray
     flags: np.ndarray
-    target_mm_s: np.ndarray  # what the drives were told (TPDO5)
+    target_mm_s: np.ndarray  # the desired velocity, motion source's output (TPDO5, 0x2504)
 
     def __len__(self):
         return len(self.t_s)

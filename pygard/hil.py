@@ -105,7 +105,8 @@ class Telemetry:
     motion_flags: np.ndarray
     pos_mm: np.ndarray
     vel_mm_s: np.ndarray
-    target_mm_s: np.ndarray
+    target_mm_s: np.ndarray   # sent to the drives (after feed-forward and clamp)
+    desired_mm_s: np.ndarray  # the motion source's output (the virtual dynamics' velocity)
     force_n: np.ndarray
     true_pos_mm: np.ndarray  # the emulator's exact axis position
 
@@ -125,6 +126,9 @@ class EmulatedDevice:
         lib.gard_host_port_init(self.port, self._handle)
         self.cfg = ffi.new("gard_fw_config_t *")
         check(lib.gard_fw_config_default(self.cfg), "gard_fw_config_default")
+        # The emulated drives' velocity loop is a first-order lag (emulator.drive,
+        # velocity_tau_us): the firmware is configured for the drives it runs with.
+        self.cfg.drive_lag_us = int(rig.config.drive.velocity_tau_us)
         for key, value in (config or {}).items():
             self._set_config(key, value)
         self.fw = ffi.new("gard_fw_t *")
@@ -164,6 +168,7 @@ class EmulatedDevice:
         px, py = self.rig.position_mm()
         return (t.time_us, t.state, t.faults, t.motion_flags, t.pos_mm[0], t.pos_mm[1],
                 t.vel_mm_s[0], t.vel_mm_s[1], t.target_mm_s[0], t.target_mm_s[1],
+                t.desired_mm_s[0], t.desired_mm_s[1],
                 t.force_n[0], t.force_n[1], px, py)
 
     # -- commands (the host link will carry these) -------------------------------
@@ -266,12 +271,13 @@ class EmulatedDevice:
         self._record = []
         try:
             self.run_for(seconds)
-            rows = np.array(self._record, dtype=np.float64).reshape(-1, 14)
+            rows = np.array(self._record, dtype=np.float64).reshape(-1, 16)
         finally:
             self._record = None
         return Telemetry(t_s=rows[:, 0] / 1e6, state=rows[:, 1].astype(int), faults=rows[:, 2].astype(np.uint32),
                          motion_flags=rows[:, 3].astype(np.uint32), pos_mm=rows[:, 4:6], vel_mm_s=rows[:, 6:8],
-                         target_mm_s=rows[:, 8:10], force_n=rows[:, 10:12], true_pos_mm=rows[:, 12:14])
+                         target_mm_s=rows[:, 8:10], desired_mm_s=rows[:, 10:12], force_n=rows[:, 12:14],
+                         true_pos_mm=rows[:, 14:16])
 
     def close(self) -> None:
         self.rig.set_tick(None)

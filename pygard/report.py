@@ -118,7 +118,7 @@ def _plots(results, out: Path) -> None:
     tel = r["_telemetry"]
     t = tel.t_s - tel.t_s[0]
     sel = slice(2000, 6000)
-    axs[0].plot(t[sel], tel.target_mm_s[sel, 0], label="desired x", lw=0.8)
+    axs[0].plot(t[sel], tel.desired_mm_s[sel, 0], label="desired x", lw=0.8)
     axs[0].plot(t[sel], tel.vel_mm_s[sel, 0], label="measured x", lw=0.8, ls="--")
     axs[0].set_title("Transparent 30 kg: desired vs measured velocity", fontsize=8)
     axs[0].set_xlabel("s")

@@ -294,7 +294,9 @@ def evaluate(sc: dict, built: Built, tel, rig, lag: int = 1) -> dict:
     v = tel.vel_mm_s[skip:]
     out["mean_speed_mm_s"] = float(np.mean(np.hypot(*v.T)))
     n = len(tel.t_s)
-    ex, ey = metrics.velocity_mae(tel.target_mm_s[skip:n - lag], tel.vel_mm_s[skip + lag:])
+    # Table 2: the desired velocity (the admittance's, what the motion source
+    # asked for) against the drives' measured velocity.
+    ex, ey = metrics.velocity_mae(tel.desired_mm_s[skip:n - lag], tel.vel_mm_s[skip + lag:])
     out["vel_mae_mm_s"] = [ex, ey]
     out["mean_force_n"] = float(np.mean(np.hypot(*tel.force_n[skip:].T)))
     p = sc.get("patient", {})
@@ -310,7 +312,7 @@ class _DeviceTelemetry:
     t_s: np.ndarray
     true_pos_mm: np.ndarray
     vel_mm_s: np.ndarray
-    target_mm_s: np.ndarray
+    desired_mm_s: np.ndarray
     force_n: np.ndarray
     state: np.ndarray
 
@@ -396,7 +398,7 @@ def run_device(sc: dict, out_dir: Optional[Path] = None, progress=None, factor: 
             final = dev.state
             faults = dev.faults
     tel = _DeviceTelemetry(t_s=np.arange(len(t)) * 0.01, true_pos_mm=t.pos_mm, vel_mm_s=t.vel_mm_s,
-                           target_mm_s=t.target_mm_s, force_n=t.force_n, state=t.state)
+                           desired_mm_s=t.target_mm_s, force_n=t.force_n, state=t.state)
     res_ = evaluate(sc, built, tel, None, lag=0)
     res_.update({"name": sc["name"], "via": "device", "boot_and_home_s": boot_s, "final_state": final,
                  "faults": faults, "map_upload_wall_s": upload_wall, "telemetry_rows": len(t)})

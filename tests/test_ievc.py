@@ -121,4 +121,4 @@ def test_open_space_passes_v_unchanged(speed, angle, x, y, res):
     v = (speed * np.cos(angle), speed * np.sin(angle))
     out, flags = ievc(m, (x, y), v, wall=0.0)
     assert np.allclose(out, np.asarray(v, dtype=np.float32), rtol=1e-5, atol=1e-5)
-    assert flags == 0
+    assert flags == 1 << 11  # FREE

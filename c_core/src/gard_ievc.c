@@ -240,10 +240,10 @@ static int32_t walk_forward(const gard_ring_point_t *p, uint32_t n, const gard_v
  * CENTERLINE_MAX_RUN on a side (an area), so the cost is bounded by
  * 2 * CENTERLINE_MAX_RUN lookups. */
 static uint32_t run_middle(const gard_ring_point_t *p, uint32_t n, const gard_view_t *view,
-                           int32_t cx, int32_t cy, uint32_t i, int *band)
+                           int32_t cx, int32_t cy, uint32_t i, int *band, int *open)
 {
     uint32_t side[2] = {0u, 0u};
-    *band = 0;
+    int long_side[2] = {0, 0};
     for (uint32_t s = 0; s < 2u; s++) {
         while (side[s] <= CENTERLINE_MAX_RUN && side[s] < n / 2u) {
             const uint32_t k = s == 0u ? (i + n - side[s] - 1u) % n : (i + side[s] + 1u) % n;
@@ -252,13 +252,15 @@ static uint32_t run_middle(const gard_ring_point_t *p, uint32_t n, const gard_vi
             }
             side[s]++;
         }
-        /* A run longer than a band's, or one that never ends (every point
-         * up to the opposite side is permitted: open space), is an area. */
-        if (side[s] > CENTERLINE_MAX_RUN || side[s] >= n / 2u) {
-            return i;
-        }
+        /* A run longer than a band's, or one that never ends (every point up
+         * to the opposite side is permitted), belongs to an area. */
+        long_side[s] = side[s] > CENTERLINE_MAX_RUN || side[s] >= n / 2u;
     }
-    *band = 1;
+    *open = long_side[0] && long_side[1]; /* open space on both sides of V */
+    *band = !long_side[0] && !long_side[1];
+    if (!*band) {
+        return i;
+    }
     /* The middle of [i - lo, i + hi]. */
     const int32_t off = ((int32_t)side[1] - (int32_t)side[0]) / 2;
     return (uint32_t)(((int32_t)i + (int32_t)n + off) % (int32_t)n);
@@ -370,25 +372,27 @@ gard_status_t gard_ievc_step(const gard_ievc_params_t *params, const gard_ring_c
     if (best >= 0) {
         uint32_t target = (uint32_t)best;
         int band = 0;
-        const uint32_t mid = run_middle(ring, n, view, cx, cy, target, &band);
+        int open = 0;
+        const uint32_t mid = run_middle(ring, n, view, cx, cy, target, &band, &open);
         /* Keep the middle only while it is still ahead. */
         if (params->centerline && align(&ring[mid], vx, vy) > 0.0f) {
             target = mid;
         }
         float m;
-        if (!band && steps == 0u) {
+        if (open && steps == 0u) {
             /* Open space: nothing restricts V, so V passes unchanged (aiming at
              * a discrete cell would bend free motion, and the virtual mass's
              * momentum would carry the bend on: 25 degrees measured). */
             dx = vx / speed;
             dy = vy / speed;
             m = speed;
+            f |= GARD_FLAG_FREE;
         } else {
             aim(params->variant, &ring[target], cx, cy, fx, fy, &dx, &dy);
             const float proj = vx * dx + vy * dy;
             m = proj > 0.0f ? proj : 0.0f;
         }
-        if (!band && steps == 0u && params->wall_decel_mm_s2 > 0.0f && m > 0.0f) {
+        if (open && steps == 0u && params->wall_decel_mm_s2 > 0.0f && m > 0.0f) {
             /* Free motion in open space heading for a wall: slow down so the
              * drives can still turn or stop before it (the circle, short so
              * that it steers well, sees the wall too late at speed). Once the

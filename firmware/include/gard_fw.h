@@ -85,6 +85,8 @@ typedef struct gard_fw_config {
     float jog_limit_mm_s;                 /* jog speed per axis (50)           */
     bool auto_home;                       /* home without gard_fw_home() (false) */
     uint8_t rx_budget;                    /* frames drained per tick (32)      */
+    uint32_t drive_lag_us;                /* drives' velocity-loop time constant for the
+                                             feed-forward, 0 = off (0: identify it first) */
 } gard_fw_config_t;
 
 /* One record per tick. */
@@ -100,6 +102,8 @@ typedef struct gard_fw_telemetry {
     float pos_mm[GARD_FW_AXES];           /* homed coordinates (raw if not homed) */
     float vel_mm_s[GARD_FW_AXES];         /* drive velocity actual             */
     float target_mm_s[GARD_FW_AXES];      /* sent this tick                    */
+    float desired_mm_s[GARD_FW_AXES];     /* motion source's output, before the
+                                             drive-lag feed-forward and the clamp */
     float force_n[GARD_FW_FORCE_AXES];    /* as given to the motion source     */
     uint32_t force_age_us;                /* oldest of the three channels      */
     uint16_t statusword[GARD_FW_AXES];
@@ -147,6 +151,9 @@ typedef struct gard_fw {
     float force_n[GARD_FW_FORCE_AXES];
     /* outputs */
     float target_mm_s[GARD_FW_AXES];
+    float desired_mm_s[GARD_FW_AXES];     /* motion source's output this tick      */
+    float desired_prev_mm_s[GARD_FW_AXES];/* ... the tick before (feed-forward)   */
+    uint32_t ff_free_ticks;               /* consecutive ticks of free motion      */
     bool drive_enable;
     uint32_t motion_flags;
     /* CAN */

@@ -490,7 +490,7 @@ static uint32_t read_value(const gard_fw_t *fw, uint16_t index, uint8_t sub, uin
         if (sub == 0u) { v[0] = (uint8_t)highest_sub(index); }
         else if (index == 0x2500u) { put_f(v, fw->pos_mm[sub - 1u]); }
         else if (index == 0x2501u) { put_f(v, fw->vel_mm_s[sub - 1u]); }
-        else if (index == 0x2504u) { put_f(v, fw->target_mm_s[sub - 1u]); }
+        else if (index == 0x2504u) { put_f(v, fw->desired_mm_s[sub - 1u]); }
         else { put_f(v, fw->force_n[sub - 1u]); }
         return A_OK;
     case 0x2503u: v[0] = status_flags(fw); return A_OK;
@@ -1195,7 +1195,7 @@ static void tpdo(const gard_fw_t *fw, uint32_t k, gard_hal_can_frame_t *f)
     case 0u: put_f(&f->data[0], fw->pos_mm[0]); put_f(&f->data[4], fw->pos_mm[1]); break;
     case 1u: put_f(&f->data[0], fw->vel_mm_s[0]); put_f(&f->data[4], fw->vel_mm_s[1]); break;
     case 2u: put_f(&f->data[0], fw->force_n[0]); put_f(&f->data[4], fw->force_n[1]); break;
-    case 4u: put_f(&f->data[0], fw->target_mm_s[0]); put_f(&f->data[4], fw->target_mm_s[1]); break;
+    case 4u: put_f(&f->data[0], fw->desired_mm_s[0]); put_f(&f->data[4], fw->desired_mm_s[1]); break;
     default: /* 3: status */
         f->data[0] = (uint8_t)fw->state;
         f->data[1] = current_mode(fw);

@@ -41,6 +41,7 @@ gard_fw_status_t gard_fw_config_default(gard_fw_config_t *cfg)
     cfg->jog_timeout_us = 250000u;
     cfg->jog_limit_mm_s = 50.0f;
     cfg->auto_home = false;
+    cfg->drive_lag_us = 0u;
     cfg->rx_budget = 32u;
     return GARD_FW_OK;
 }
@@ -53,6 +54,7 @@ static gard_fw_status_t init_parts(gard_fw_t *fw, const gard_hal_t *hal,
     scfg.tick_period_us = cfg->tick_period_us;
     if (cfg->tick_period_us < 100u || cfg->relay_settle_us == 0u ||
         cfg->enable_timeout_us == 0u || cfg->reset_timeout_us == 0u || cfg->rx_budget == 0u ||
+        cfg->drive_lag_us > 100000u ||
         (cfg->force_estimator != GARD_FW_FORCE_HOLD &&
          cfg->force_estimator != GARD_FW_FORCE_EXTRAPOLATE)) {
         return GARD_FW_EINVAL;
@@ -570,6 +572,7 @@ static void record(gard_fw_t *fw, uint64_t now_us)
         t->pos_mm[i] = fw->pos_mm[i];
         t->vel_mm_s[i] = fw->vel_mm_s[i];
         t->target_mm_s[i] = fw->target_mm_s[i];
+        t->desired_mm_s[i] = fw->desired_mm_s[i];
         t->statusword[i] = fw->can.drive[i].statusword;
         t->controlword[i] = fw->can.drive[i].controlword;
     }
@@ -625,7 +628,31 @@ gard_fw_status_t gard_fw_tick(gard_fw_t *fw)
     /* 4. state machine and motion source */
     step_state(fw, now, v_req, &req);
 
-    /* 5. limit/clamp */
+    /* 5. drive-lag feed-forward, then limit/clamp. A drive whose velocity
+     * loop is a first-order lag tau follows v + tau dv/dt with v itself: the
+     * desired velocity of the virtual dynamics is then what the axis does,
+     * not what it does tau later. Only in free motion (IEVC passed the
+     * admittance's velocity unchanged): at a wall or on a band the lag is on
+     * the safe side (with the lead the handle crossed a wall by 4 um), and
+     * Powered's tick-to-tick direction corrections would only be amplified. */
+    const bool free_now =
+        fw->state == GARD_FW_STATE_RUNNING && fw->cfg.drive_lag_us != 0u &&
+        fw->motion.source == GARD_FW_MOTION_CORE && fw->motion.ctrl != NULL &&
+        fw->motion.ctrl->mode != (uint32_t)GARD_MODE_POWERED &&
+        (fw->motion_flags & ((uint32_t)GARD_FLAG_FREE << GARD_FW_MOTION_CORE_FLAG_SHIFT)) != 0u;
+    /* Free for 20 ticks in a row: near a wall IEVC alternates between free
+     * and restricted, and switching the lead on and off there would jolt. */
+    fw->ff_free_ticks = free_now ? (fw->ff_free_ticks < 20u ? fw->ff_free_ticks + 1u : 20u) : 0u;
+    const bool feed_forward = fw->ff_free_ticks >= 20u;
+    for (i = 0u; i < GARD_FW_AXES; i++) {
+        const float desired = v_req[i];
+        if (feed_forward) {
+            const float lag_over_dt = (float)fw->cfg.drive_lag_us / (float)fw->cfg.tick_period_us;
+            v_req[i] = desired + lag_over_dt * (desired - fw->desired_prev_mm_s[i]);
+        }
+        fw->desired_mm_s[i] = desired;
+        fw->desired_prev_mm_s[i] = fw->state == GARD_FW_STATE_RUNNING ? desired : 0.0f;
+    }
     for (i = 0u; i < GARD_FW_AXES; i++) {
         float v = 0.0f;
         if (req == GARD_FW_DRIVE_ENABLE && gard_fw_cia402_state(&fw->can, i) ==

@@ -31,13 +31,14 @@ typedef struct gard_fw_safety_config {
 typedef struct gard_fw_config {
     uint32_t tick_period_us; gard_fw_safety_config_t safety; uint32_t limit_debounce_us;
     uint32_t relay_settle_us; uint32_t enable_timeout_us; uint32_t reset_timeout_us;
-    uint32_t jog_timeout_us; float jog_limit_mm_s; bool auto_home; uint8_t rx_budget; ...;
+    uint32_t jog_timeout_us; float jog_limit_mm_s; bool auto_home; uint8_t rx_budget;
+    uint32_t drive_lag_us; ...;
 } gard_fw_config_t;
 
 typedef struct gard_fw_telemetry {
     uint32_t tick; uint64_t time_us; uint8_t state; uint8_t first_fault;
     uint8_t homing_phase[2]; uint8_t drive_state[2]; uint32_t faults; uint32_t motion_flags;
-    float pos_mm[2]; float vel_mm_s[2]; float target_mm_s[2]; float force_n[3];
+    float pos_mm[2]; float vel_mm_s[2]; float target_mm_s[2]; float desired_mm_s[2]; float force_n[3];
     uint32_t force_age_us; uint16_t statusword[2]; uint16_t controlword[2];
     uint32_t tick_gap_us; uint32_t tick_duration_us;
 } gard_fw_telemetry_t;

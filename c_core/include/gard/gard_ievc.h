@@ -84,7 +84,8 @@ enum {
     GARD_FLAG_IN_ZONE = 1u << 7,      /* inside the spring (impedance) zone */
     GARD_FLAG_BAD_INPUT = 1u << 8,    /* inputs rejected, safe output given */
     GARD_FLAG_REVERSED = 1u << 9,     /* powered/guided path reversed at an end */
-    GARD_FLAG_VLP_WAITING = 1u << 10  /* virtual leading point waits for the user */
+    GARD_FLAG_VLP_WAITING = 1u << 10, /* virtual leading point waits for the user */
+    GARD_FLAG_FREE = 1u << 11         /* open space: IEVC passed V unchanged */
 };
 
 typedef enum { GARD_IEVC_SUBCELL = 0, GARD_IEVC_PAPER = 1 } gard_ievc_variant_t;
