@@ -37,10 +37,9 @@ ROWS = [
     ("guided_circle", "§6.6 guided: max distance outside", "max_outside_mm", 0.25, "mm", "lower"),
 ]
 NOTES = {
-    "transparent_10kg": ("Table 2 misses are tracking lag: the emulated drive's velocity loop "
-                         "(first-order, 2 ms) plus one CAN cycle between command and measurement, times "
-                         "the ~0.27 m/s^2 of this circular motion, is ~0.5-1 mm/s; the paper's drives were "
-                         "evidently faster. Not compensated (no metric tuning)"),
+    "transparent_10kg": ("Table 2: the firmware feeds the emulated drives' 2 ms velocity lag forward in "
+                         "free motion (docs/firmware.md); without it the error was 0.5-0.75 mm/s. Over CANopen "
+                         "the desired and measured velocities of one TPDO set are one control tick apart"),
     "rom_transparent": "target: within one 0.25 mm cell (the paper: 'remained within the ROM')",
     "guided_circle": "target: within one cell of the band",
     "spring_zone_hold": "target R^2 >= 0.999 (DESIGN.md); the paper shows the curve only",
