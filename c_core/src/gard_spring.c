@@ -469,23 +469,13 @@ gard_status_t gard_spring_build(gard_spring_field_t *f, const gard_map_t *map, v
     return st;
 }
 
-gard_status_t gard_spring_update(gard_spring_field_t *f, const gard_map_t *map,
-                                 const gard_rect_t *touched, void *scratch,
-                                 size_t scratch_bytes)
+/* Field tiles [t0, t1) whose values depend on the touched map rectangle;
+ * 0 when nothing does. */
+static int touched_tiles(const gard_spring_field_t *f, const gard_rect_t *touched, uint32_t t0[2],
+                         uint32_t t1[2])
 {
-    gard_status_t st = check_pair(f, map);
-    if (st != GARD_OK || touched == NULL) {
-        return GARD_EINVAL;
-    }
-    if (!f->valid) {
-        return GARD_ESTATE;
-    }
     if (touched->x1 <= touched->x0 || touched->y1 <= touched->y0) {
-        return GARD_OK;
-    }
-    scratch_t s;
-    if (!scratch_split(f, scratch, scratch_bytes, &s)) {
-        return GARD_ENOMEM;
+        return 0;
     }
     const int32_t mg = margin(f);
     const int32_t k = (int32_t)(1u << f->shift);
@@ -498,12 +488,133 @@ gard_status_t gard_spring_update(gard_spring_field_t *f, const gard_map_t *map,
     fx1 = fx1 > (int32_t)f->grid.width ? (int32_t)f->grid.width : fx1;
     fy1 = fy1 > (int32_t)f->grid.height ? (int32_t)f->grid.height : fy1;
     if (fx1 <= fx0 || fy1 <= fy0) {
+        return 0;
+    }
+    t0[0] = (uint32_t)fx0 >> GARD_TILE_SHIFT;
+    t0[1] = (uint32_t)fy0 >> GARD_TILE_SHIFT;
+    t1[0] = ((uint32_t)(fx1 - 1) >> GARD_TILE_SHIFT) + 1u;
+    t1[1] = ((uint32_t)(fy1 - 1) >> GARD_TILE_SHIFT) + 1u;
+    return 1;
+}
+
+gard_status_t gard_spring_update(gard_spring_field_t *f, const gard_map_t *map,
+                                 const gard_rect_t *touched, void *scratch,
+                                 size_t scratch_bytes)
+{
+    gard_status_t st = check_pair(f, map);
+    if (st != GARD_OK || touched == NULL) {
+        return GARD_EINVAL;
+    }
+    if (!f->valid) {
+        return GARD_ESTATE;
+    }
+    uint32_t t0[2];
+    uint32_t t1[2];
+    if (!touched_tiles(f, touched, t0, t1)) {
         return GARD_OK;
     }
-    return rebuild_tiles(f, map, (uint32_t)fx0 >> GARD_TILE_SHIFT,
-                         (uint32_t)fy0 >> GARD_TILE_SHIFT,
-                         ((uint32_t)(fx1 - 1) >> GARD_TILE_SHIFT) + 1u,
-                         ((uint32_t)(fy1 - 1) >> GARD_TILE_SHIFT) + 1u, &s);
+    scratch_t s;
+    if (!scratch_split(f, scratch, scratch_bytes, &s)) {
+        return GARD_ENOMEM;
+    }
+    return rebuild_tiles(f, map, t0[0], t0[1], t1[0], t1[1], &s);
+}
+
+/* ---- staged updates --------------------------------------------------------- */
+
+gard_status_t gard_spring_job_add(gard_spring_job_t *job, const gard_spring_field_t *f,
+                                  const gard_rect_t *touched)
+{
+    if (job == NULL || f == NULL || touched == NULL) {
+        return GARD_EINVAL;
+    }
+    uint32_t t0[2];
+    uint32_t t1[2];
+    if (!touched_tiles(f, touched, t0, t1)) {
+        return GARD_OK;
+    }
+    if (job->active) {
+        /* The union's bounding box, restarted: a tile done before this edit
+         * may depend on it. */
+        t0[0] = job->t0[0] < t0[0] ? job->t0[0] : t0[0];
+        t0[1] = job->t0[1] < t0[1] ? job->t0[1] : t0[1];
+        t1[0] = job->t1[0] > t1[0] ? job->t1[0] : t1[0];
+        t1[1] = job->t1[1] > t1[1] ? job->t1[1] : t1[1];
+    }
+    job->t0[0] = t0[0];
+    job->t0[1] = t0[1];
+    job->t1[0] = t1[0];
+    job->t1[1] = t1[1];
+    job->next[0] = t0[0];
+    job->next[1] = t0[1];
+    job->active = 1;
+    job->full = 0;
+    return GARD_OK;
+}
+
+gard_status_t gard_spring_job_rebuild(gard_spring_job_t *job, gard_spring_field_t *f)
+{
+    if (job == NULL || f == NULL || f->grid.index == NULL) {
+        return GARD_EINVAL;
+    }
+    (void)gard_grid_clear(&f->grid, 255u);
+    f->valid = 0;
+    job->t0[0] = job->t0[1] = 0u;
+    job->t1[0] = f->grid.tiles_x;
+    job->t1[1] = f->grid.tiles_y;
+    job->next[0] = job->next[1] = 0u;
+    job->active = 1;
+    job->full = 1;
+    return GARD_OK;
+}
+
+int32_t gard_spring_job_step(gard_spring_job_t *job, gard_spring_field_t *f,
+                             const gard_map_t *map, void *scratch, size_t scratch_bytes,
+                             uint32_t max_tiles)
+{
+    if (job == NULL || max_tiles == 0u) {
+        return GARD_EINVAL;
+    }
+    gard_status_t st = check_pair(f, map);
+    if (st != GARD_OK) {
+        return st;
+    }
+    if (!job->active) {
+        return 0;
+    }
+    scratch_t s;
+    if (!scratch_split(f, scratch, scratch_bytes, &s)) {
+        return GARD_ENOMEM;
+    }
+    uint32_t budget = max_tiles;
+    while (budget > 0u && job->next[1] < job->t1[1]) {
+        const uint32_t ty = job->next[1];
+        const uint32_t tx = job->next[0];
+        uint32_t tx_end = job->t1[0] - tx > budget ? tx + budget : job->t1[0];
+        /* one tile row at a time (runs share their window within it) */
+        st = rebuild_tiles(f, map, tx, ty, tx_end, ty + 1u, &s);
+        if (st != GARD_OK) {
+            job->active = 0;
+            return st;
+        }
+        budget -= tx_end - tx;
+        if (tx_end >= job->t1[0]) {
+            job->next[0] = job->t0[0];
+            job->next[1] = ty + 1u;
+        } else {
+            job->next[0] = tx_end;
+        }
+    }
+    if (job->next[1] >= job->t1[1]) {
+        job->active = 0;
+        if (job->full) {
+            f->valid = 1;
+        }
+        return 0;
+    }
+    /* tiles left */
+    return (int32_t)((job->t1[1] - job->next[1]) * (job->t1[0] - job->t0[0]) -
+                     (job->next[0] - job->t0[0]));
 }
 
 void gard_spring_sample(const gard_spring_field_t *f, const float p_mm[2], float *frac,

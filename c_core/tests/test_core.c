@@ -288,6 +288,33 @@ static void test_spring(void)
         const uint32_t h1 = field_hash(&f);
         CHECK(gard_spring_build(&f, &m, scratch, sizeof scratch) == GARD_OK);
         CHECK(field_hash(&f) == h1);
+        /* Staged: the same edit recomputed a few tiles per step gives the
+         * same field; a staged full rebuild gives the built field and is
+         * invalid until it ends. */
+        gard_spring_job_t job = {{0u, 0u}, {0u, 0u}, {0u, 0u}, 0, 0};
+        CHECK(gard_map_disc(&m, 20.0f, 24.0f, 1.5f, 1u, &r) == GARD_OK);
+        CHECK(gard_spring_job_add(&job, &f, &r) == GARD_OK);
+        CHECK(gard_map_disc(&m, 50.0f, 18.0f, 1.5f, 1u, &r) == GARD_OK);
+        CHECK(gard_spring_job_add(&job, &f, &r) == GARD_OK);
+        int32_t left;
+        int steps = 0;
+        while ((left = gard_spring_job_step(&job, &f, &m, scratch, sizeof scratch, 3u)) > 0) {
+            steps++;
+        }
+        CHECK(left == 0 && steps > 1);
+        const uint32_t staged = field_hash(&f);
+        CHECK(gard_spring_build(&f, &m, scratch, sizeof scratch) == GARD_OK);
+        CHECK(field_hash(&f) == staged);
+        CHECK(gard_spring_job_rebuild(&job, &f) == GARD_OK);
+        CHECK(f.valid == 0);
+        while ((left = gard_spring_job_step(&job, &f, &m, scratch, sizeof scratch, 5u)) > 0) {
+            CHECK(f.valid == 0);
+        }
+        CHECK(left == 0 && f.valid == 1);
+        CHECK(field_hash(&f) == staged);
+        CHECK(gard_spring_job_step(&job, &f, &m, scratch, sizeof scratch, 0u) == GARD_EINVAL);
+        CHECK(gard_map_disc(&m, 20.0f, 24.0f, 1.5f, 0u, NULL) == GARD_OK);
+        CHECK(gard_map_disc(&m, 50.0f, 18.0f, 1.5f, 0u, NULL) == GARD_OK);
         CHECK(gard_map_disc(&m, 40.0f, 32.0f, 3.0f, 0u, NULL) == GARD_OK);
     }
 }

@@ -87,6 +87,39 @@ gard_status_t gard_spring_update(gard_spring_field_t *f, const gard_map_t *map,
                                  size_t scratch_bytes);
 
 /*
+ * Staged updates, for an MCU whose tick cannot absorb a whole update (a
+ * 50 x 50 mm edit is ~3.4 M instructions on a Cortex-M4F, a full rebuild
+ * ~26 M): a job records the field tiles to recompute and gard_spring_job_step
+ * recomputes at most max_tiles of them per call (e.g. per control tick).
+ * Until the job is done the tiles not yet recomputed keep their old values
+ * (an edit's spring takes effect over a few ticks); after
+ * gard_spring_job_rebuild (a new map) the field is invalid (valid = 0) until
+ * the job completes, so the soft-boundary mode waits for it.
+ * Memory: the job struct; scratch as for gard_spring_update.
+ */
+typedef struct {
+    uint32_t t0[2], t1[2]; /* tile range [t0, t1) */
+    uint32_t next[2];      /* next tile to recompute (x, y) */
+    int32_t active;        /* 1 while tiles are left */
+    int32_t full;          /* 1: a full rebuild (the field becomes valid at the end) */
+} gard_spring_job_t;
+
+/* Add the tiles an edit of map rectangle `touched` affects (the union's
+ * bounding box with a pending job, restarted). O(1). */
+gard_status_t gard_spring_job_add(gard_spring_job_t *job, const gard_spring_field_t *f,
+                                  const gard_rect_t *touched);
+
+/* Start a full rebuild: the field is cleared and invalid until the job ends. */
+gard_status_t gard_spring_job_rebuild(gard_spring_job_t *job, gard_spring_field_t *f);
+
+/* Recompute up to max_tiles (>= 1) tiles of the job. Returns the tiles left
+ * (0: done or no job) or a negative error (the job is dropped; ENOMEM from
+ * the pool marks the field invalid as gard_spring_update does). */
+int32_t gard_spring_job_step(gard_spring_job_t *job, gard_spring_field_t *f,
+                             const gard_map_t *map, void *scratch, size_t scratch_bytes,
+                             uint32_t max_tiles);
+
+/*
  * Bilinear sample at a workspace point: *frac in [0, 1] and its gradient
  * (per mm). Cells outside the field count as 255. O(1).
  */
