@@ -52,6 +52,10 @@ typedef struct gard_fw_link {
     void *scratch;
     size_t scratch_bytes;
     size_t map_index_cap, field_index_cap;
+    gard_spring_job_t spring_job; /* staged spring-field work (cfg.spring_staged), main loop only */
+    gard_rect_t spring_pending;   /* edits queued by the tick for the main loop */
+    bool spring_pending_edit;
+    bool spring_pending_rebuild;
     gard_ctrl_params_t params;   /* the parameters the host sees and sets */
     /* clinician limits */
     float max_speed, max_force, ws_min[2], ws_max[2];

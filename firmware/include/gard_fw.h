@@ -87,6 +87,9 @@ typedef struct gard_fw_config {
     uint8_t rx_budget;                    /* frames drained per tick (32)      */
     uint32_t drive_lag_us;                /* drives' velocity-loop time constant for the
                                              feed-forward, 0 = off (0: identify it first) */
+    uint16_t spring_staged;               /* 1: map edits/commits only queue the spring-field
+                                             work for gard_fw_background_step (MCU);
+                                             0: done in the SDO request (host) */
 } gard_fw_config_t;
 
 /* One record per tick. */
@@ -244,6 +247,19 @@ gard_fw_status_t gard_fw_run_mode(gard_fw_t *fw, uint32_t mode);
  * soft limits; ESTATE as gard_fw_run_mode.
  */
 gard_fw_status_t gard_fw_move_to(gard_fw_t *fw, float x_mm, float y_mm, float speed_mm_s);
+
+/*
+ * Main-loop work, with interrupts enabled (the tick may preempt it): the
+ * spring-field tiles a map edit or commit left to recompute (cfg.spring_staged),
+ * at most max_tiles per call (~0.7 M instructions each on a Cortex-M4F with
+ * 1 mm field cells and a 12 mm zone, so never inside a 1 ms tick). Returns
+ * the tiles left (0 = nothing to do) or a negative error. The tick only
+ * queues work (map edits, commits); this context owns the job and writes
+ * the field's tiles. A tick that preempts a tile write reads old or new
+ * values of that tile, both valid extensions; index entries are single
+ * 16-bit stores. Not reentrant; call from one context only.
+ */
+int32_t gard_fw_background_step(gard_fw_t *fw, uint32_t max_tiles);
 
 /* Normal stop: RUNNING -> READY (targets ramp to 0). OK in READY. ESTATE
  * otherwise. */

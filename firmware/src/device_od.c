@@ -601,6 +601,13 @@ static uint32_t rebuild_field(gard_fw_t *fw, float zone_mm, uint32_t method)
                          f->grid.pool, (size_t)f->grid.slots * f->grid.tile_bytes) != GARD_OK) {
         return GARD_SDO_ABORT_VALUE;
     }
+    if (fw->cfg.spring_staged != 0u) {
+        /* queued for the main loop (gard_fw_background_step); AAN_SOFT waits
+         * for the valid field */
+        f->valid = 0;
+        l->spring_pending_rebuild = true;
+        return A_OK;
+    }
     if (gard_spring_build(f, l->map, l->scratch, l->scratch_bytes) != GARD_OK) {
         return GARD_SDO_ABORT_NO_MEMORY;
     }
@@ -881,6 +888,23 @@ static uint32_t map_edit(gard_fw_t *fw)
         return GARD_SDO_ABORT_VALUE;
     }
     l->map_gen++;
+    if (l->field != NULL && fw->cfg.spring_staged != 0u) {
+        /* an MCU tick cannot absorb a whole update: queued for the main loop
+         * (gard_fw_background_step), which owns the job and the field's tiles */
+        if (r.x0 < r.x1 && r.y0 < r.y1) {
+            if (!l->spring_pending_edit) {
+                l->spring_pending = r;
+            } else {
+                gard_rect_t *q = &l->spring_pending;
+                q->x0 = r.x0 < q->x0 ? r.x0 : q->x0;
+                q->y0 = r.y0 < q->y0 ? r.y0 : q->y0;
+                q->x1 = r.x1 > q->x1 ? r.x1 : q->x1;
+                q->y1 = r.y1 > q->y1 ? r.y1 : q->y1;
+            }
+            l->spring_pending_edit = true;
+        }
+        return A_OK;
+    }
     if (l->field != NULL && l->field->valid != 0 && r.x0 < r.x1 && r.y0 < r.y1 &&
         gard_spring_update(l->field, l->map, &r, l->scratch, l->scratch_bytes) != GARD_OK) {
         return GARD_SDO_ABORT_NO_MEMORY;
@@ -1204,6 +1228,38 @@ static void tpdo(const gard_fw_t *fw, uint32_t k, gard_hal_can_frame_t *f)
         gard_co_put_u32(&f->data[4], fw->safety.latched);
         break;
     }
+}
+
+int32_t gard_fw_background_step(gard_fw_t *fw, uint32_t max_tiles)
+{
+    if (fw == NULL || max_tiles == 0u) {
+        return GARD_FW_EINVAL;
+    }
+    gard_fw_link_t *l = &fw->link;
+    if (l->field == NULL || l->map == NULL) {
+        return 0;
+    }
+    /* Take what the tick queued, with the tick masked for these few stores
+     * (clearing the field for a rebuild is O(tiles) index writes). */
+    const uint32_t saved = fw->hal->critical_enter(fw->hal->ctx);
+    if (l->spring_pending_rebuild) {
+        (void)gard_spring_job_rebuild(&l->spring_job, l->field);
+        l->spring_pending_rebuild = false;
+        l->spring_pending_edit = false;
+    } else if (l->spring_pending_edit) {
+        (void)gard_spring_job_add(&l->spring_job, l->field, &l->spring_pending);
+        l->spring_pending_edit = false;
+    }
+    fw->hal->critical_exit(fw->hal->ctx, saved);
+    if (!l->spring_job.active) {
+        return 0;
+    }
+    /* Unmasked: only this context writes the field's tiles; the tick reads
+     * them (a tile being copied reads part old, part new values, both valid
+     * extensions) and may edit the map meanwhile, which queues that region
+     * again. */
+    return gard_spring_job_step(&l->spring_job, l->field, l->map, l->scratch, l->scratch_bytes,
+                                max_tiles);
 }
 
 int32_t gard_fw_link_tick(gard_fw_t *fw, uint64_t now_us, gard_hal_can_frame_t *out, uint32_t cap)

@@ -42,6 +42,7 @@ gard_fw_status_t gard_fw_config_default(gard_fw_config_t *cfg)
     cfg->jog_limit_mm_s = 50.0f;
     cfg->auto_home = false;
     cfg->drive_lag_us = 0u;
+    cfg->spring_staged = 0u;
     cfg->rx_budget = 32u;
     return GARD_FW_OK;
 }

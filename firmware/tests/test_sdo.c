@@ -607,6 +607,51 @@ static void test_map_edit_runtime(void)
     CHECK_EQ(wrf(0x2320u, 5u, 0.0f / 0.0f), 0x06090030u);
 }
 
+/* cfg.spring_staged (the MCU's setting): an edit only queues the spring work;
+ * gard_fw_background_step finishes it, with the same field as in-request. */
+static uint32_t field_hash(void)
+{
+    uint32_t h = 2166136261u;
+    for (int32_t y = 0; y < (int32_t)FIELD.grid.height; y++) {
+        for (int32_t x = 0; x < (int32_t)FIELD.grid.width; x++) {
+            h = (h ^ gard_grid_get(&FIELD.grid, x, y, 0u)) * 16777619u;
+        }
+    }
+    return h;
+}
+
+static void test_map_edit_staged(void)
+{
+    float p[2] = {100.0f, 100.0f}, frac = 0.0f, g[2];
+    int32_t left;
+    int calls = 0;
+    uint32_t staged;
+    setup_ready();
+    FW.cfg.spring_staged = 1u;
+    CHECK_EQ(gard_fw_background_step(&FW, 1u), 0);       /* nothing queued */
+    CHECK_EQ(gard_fw_background_step(&FW, 0u), GARD_FW_EINVAL);
+    CHECK_EQ(wr(0x2320u, 1u, 1u, 1u), 0u);
+    CHECK_EQ(wr(0x2320u, 2u, 1u, 1u), 0u);
+    CHECK_EQ(wrf(0x2320u, 3u, 100.0f), 0u);
+    CHECK_EQ(wrf(0x2320u, 4u, 100.0f), 0u);
+    CHECK_EQ(wrf(0x2320u, 5u, 10.0f), 0u);
+    CHECK_EQ(wr(0x2320u, 7u, 1u, 1u), 0u);
+    CHECK_EQ(gard_map_permitted_at(&MAP, 100.0f, 100.0f), 1); /* the map at once */
+    gard_spring_sample(&FIELD, p, &frac, g);
+    CHECK(frac > 0.5f);                                   /* the field not yet */
+    while ((left = gard_fw_background_step(&FW, 1u)) > 0) {
+        calls++;
+        tick();                                           /* ticks run in between */
+    }
+    CHECK_EQ(left, 0);
+    CHECK(calls > 1);
+    gard_spring_sample(&FIELD, p, &frac, g);
+    CHECK_NEAR(frac, 0.0, 1e-6);
+    staged = field_hash();
+    CHECK_EQ(gard_spring_build(&FIELD, &MAP, SCRATCH, sizeof(SCRATCH)), GARD_OK);
+    CHECK_EQ(field_hash(), staged);                       /* same as a full build */
+}
+
 static void test_emcy_tpdo_rpdo(void)
 {
     int k, emcy = 0, t1 = 0, t4 = 0, reset = 0;
@@ -870,6 +915,7 @@ int main(void)
 {
     RUN(test_expedited_bytes);
     RUN(test_segmented_string);
+    RUN(test_map_edit_staged);
     RUN(test_map_upload_circle);
     RUN(test_corrupt_upload_keeps_map);
     RUN(test_codec_pool_too_small);

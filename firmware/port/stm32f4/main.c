@@ -10,7 +10,9 @@
  * contexts exclude each other. The main loop sleeps in WFI with PRIMASK
  * still set; a pending interrupt (tick, CAN) wakes it, the unmask lets the
  * handler run, and the loop polls again. Only the CAN interrupts (higher
- * priority, ring buffers only) run inside the tick.
+ * priority, ring buffers only) run inside the tick. The spring-field work a
+ * map edit queues (gard_fw_background_step) runs unmasked, one tile a loop:
+ * it owns the field's tiles, the tick only reads them.
  *
  * The device object is the port's single instance (a file static).
  */
@@ -64,6 +66,9 @@ int main(void)
         gard_port_fatal(GARD_PORT_FATAL_MEMORY);
     }
     (void)gard_fw_config_default(&cfg);
+    /* Map edits and commits only queue their spring-field work; the main
+     * loop does it below with interrupts enabled (docs/firmware.md). */
+    cfg.spring_staged = 1u;
     if (gard_fw_init(&s_fw, gard_port_hal(), &cfg) != GARD_FW_OK ||
         gard_fw_attach_core(&s_fw, &core->ctrl, &core->map, &core->field, core->scratch,
                             core->scratch_bytes) != GARD_FW_OK ||
@@ -86,5 +91,7 @@ int main(void)
             __asm__ volatile("dsb\n\twfi" ::: "memory");
         }
         gard_port_irq_restore(saved);
+        /* One spring-field tile (~0.7 M instructions), preemptible by the tick. */
+        (void)gard_fw_background_step(&s_fw, 1u);
     }
 }
