@@ -213,9 +213,19 @@ def target_figures(build_dir="build/stm32f405") -> dict:
             out["core_step_instructions_mean"] = instr
             out["core_step_instructions_worst"] = worst * 1000 / 8  # 1 us resolution = 125 instructions
             out["core_step_fraction_of_1khz_tick_at_168mhz"] = instr / 168e6 / 1e-3
-    # The whole firmware tick (CAN, ADCs, supervisor) is not counted yet; the
-    # core step above is the part that depends on the map.
-    out["tick_instructions_worst"] = None
+        # The whole firmware tick in the deterministic run (first block of the
+        # file): QEMU models no CAN or GPIO, so the device sits in protective
+        # stop with absent drives and stuck ADCs; its ticks still run every
+        # part (CAN master, ADC reads with their SCLK waits, supervisor,
+        # telemetry) but not the core step, which a RUNNING tick adds.
+        t = re.search(r"tick duration max (\d+) us", smoke.read_text())
+        if t:
+            out["tick_instructions_worst_stopped"] = int(t.group(1)) * 1000 / 8
+            if "core_step_instructions_worst" in out:
+                out["tick_instructions_worst"] = (out["tick_instructions_worst_stopped"]
+                                                  + out["core_step_instructions_worst"])
+                out["tick_instructions_worst_is"] = "estimate: stopped tick + worst core step"
+    out.setdefault("tick_instructions_worst", None)
     return out
 
 
