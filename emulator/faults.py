@@ -13,6 +13,8 @@ fault began.
 
 from __future__ import annotations
 
+import abc
+
 from typing import Callable, Iterable, List, Optional, Tuple
 
 from .canbus import FrameRule
@@ -42,14 +44,16 @@ def cob_filter(cob_ids: Optional[Iterable[int]] = None,
     return ids.__contains__
 
 
-class Fault:
+class Fault(abc.ABC):
     name = "fault"
 
+    @abc.abstractmethod
     def start(self, rig) -> None:
-        raise NotImplementedError
+        """Switch the fault on in ``rig``."""
 
+    @abc.abstractmethod
     def stop(self, rig) -> None:
-        raise NotImplementedError
+        """Switch it off again."""
 
 
 class _FrameFault(Fault):

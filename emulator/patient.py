@@ -19,6 +19,8 @@ uses a normal law with standard deviation = level instead.
 
 from __future__ import annotations
 
+import abc
+
 import math
 from typing import Callable, List, Optional, Sequence, Tuple
 
@@ -33,14 +35,15 @@ Force = Tuple[float, float, float]
 Path = Callable[[float], Tuple[float, float]]
 
 
-class HandModel:
+class HandModel(abc.ABC):
     """Base class.  Subclasses implement :meth:`force`; random ones override :meth:`attach`."""
 
     def attach(self, rng_for: Callable[[str], np.random.Generator]) -> None:
         """Receive the rig's named-stream factory (called once, when installed)."""
 
+    @abc.abstractmethod
     def force(self, t_us: int, x: float, y: float, vx: float, vy: float) -> Force:
-        raise NotImplementedError
+        """(fx, fy, fz) in N the hand applies at time t_us with the handle at (x, y) mm."""
 
     def __add__(self, other: "HandModel") -> "HandModel":
         return _Sum([self, other])
