@@ -20,7 +20,6 @@ uses a normal law with standard deviation = level instead.
 from __future__ import annotations
 
 import abc
-
 import math
 from typing import Callable, List, Optional, Sequence, Tuple
 
