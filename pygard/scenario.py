@@ -321,11 +321,10 @@ class _DeviceTelemetry:
 
 
 DEVICE_GRID = (2600, 2200, 0.25)  # the emulated controller's map: 650 x 550 mm at 0.25 mm
-PARAM_NAMES = {"path_speed_mm_s": "path_speed_mm_s", "mass_kg": "mass_kg",
-               "damping_n_s_per_m": "damping_n_s_per_m", "friction_mu": "friction_mu",
-               "k_n_per_mm": "k_n_per_mm", "c_n_s_per_mm": "c_n_s_per_mm", "lookahead_s": "lookahead_s",
-               "guide_k_n_per_mm": "guide_k_n_per_mm", "guide_c_n_s_per_mm": "guide_c_n_s_per_mm",
-               "guide_lead_mm": "guide_lead_mm", "recovery_speed_mm_s": "recovery_speed_mm_s"}
+# ControlParams fields the device takes over SDO under the same names (0x2100)
+DEVICE_PARAMS = ("path_speed_mm_s", "mass_kg", "damping_n_s_per_m", "friction_mu", "k_n_per_mm",
+                 "c_n_s_per_mm", "lookahead_s", "guide_k_n_per_mm", "guide_c_n_s_per_mm",
+                 "guide_lead_mm", "recovery_speed_mm_s")
 
 
 def onto_grid(mrm: MotionRestrictionMap, width: int, height: int, res: float) -> MotionRestrictionMap:
@@ -374,8 +373,7 @@ def run_device(sc: dict, out_dir: Optional[Path] = None, progress=None, factor: 
             boot_s = rig.now_us() / 1e6
             upload_wall = dev.upload_map(onto_grid(built.mrm, w, h, res))
             params = built.controller.params
-            for field, name in PARAM_NAMES.items():
-                dev.set_params(**{name: getattr(params, field)})
+            dev.set_params(**{name: getattr(params, name) for name in DEVICE_PARAMS})
             dev.set_params(path_dir_x=params.path_dir[0], path_dir_y=params.path_dir[1],
                            path_centerline=int(params.path_centerline))
             if "spring" in sc:

@@ -17,10 +17,9 @@ W, H, RES = 2600, 2200, 0.25
 
 def workspace_map(small: MotionRestrictionMap) -> MotionRestrictionMap:
     """A shape's map placed on the device's full 650 x 550 mm grid."""
-    ox, oy = int(round(small.origin_mm[0] / RES)), int(round(small.origin_mm[1] / RES))
-    mask = np.zeros((H, W), dtype=bool)
-    mask[oy:oy + small.height, ox:ox + small.width] = small.to_mask()
-    return MotionRestrictionMap.from_mask(mask, RES)
+    from pygard.scenario import onto_grid
+
+    return onto_grid(small, W, H, RES)
 
 
 @pytest.fixture(scope="module")
