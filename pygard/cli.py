@@ -33,6 +33,41 @@ def _cmd_report(a) -> int:
     return report.main(a.out, quick=a.quick, via=a.via)
 
 
+def _cmd_device(a) -> int:
+    import json
+
+    from .core import MotionRestrictionMap
+    from .device import GardDevice
+
+    with GardDevice.connect(a.interface, a.channel, bitrate=a.bitrate) as dev:
+        if a.action == "status":
+            print(json.dumps({"state": dev.state, "homed": dev.homed, "faults": dev.faults,
+                              "map": dev.map_info(), "position_mm": list(dev.position_mm)}, indent=1))
+        elif a.action == "home":
+            dev.home()
+            print(dev.wait_state("ready", "protective_stop", timeout_s=a.timeout))
+        elif a.action == "upload":
+            if not a.arg:
+                raise ValueError("upload needs a map file (.npz, from 'gard map make')")
+            dt = dev.upload_map(MotionRestrictionMap.load(a.arg[0]))
+            print(json.dumps({"upload_s": dt, "map": dev.map_info()}))
+        elif a.action == "run":
+            if not a.arg:
+                raise ValueError("run needs a mode: powered transparent aan_hard aan_soft guided")
+            dev.run(a.arg[0])
+            print(dev.state)
+        elif a.action in ("halt", "reset", "estop", "tare"):
+            {"halt": dev.halt, "reset": dev.reset_fault, "estop": dev.estop, "tare": dev.tare}[a.action]()
+            print(dev.state)
+        elif a.action == "record":
+            if len(a.arg) != 2:
+                raise ValueError("record needs SECONDS and an output .npz")
+            tel = dev.record(float(a.arg[0]))
+            tel.save(a.arg[1])
+            print(json.dumps({"rows": len(tel), "file": a.arg[1]}))
+    return 0
+
+
 def _cmd_map(a) -> int:
     from . import mapcli
 
@@ -61,6 +96,15 @@ def build_parser() -> argparse.ArgumentParser:
     rp.add_argument("--via", choices=["device", "hil"], default="device",
                     help="device: over CANopen with pygard.device (default); hil: drive the firmware directly")
     rp.set_defaults(func=_cmd_report)
+    dv = sub.add_parser("device", help="talk to a GARD controller over CANopen (any python-can interface)")
+    dv.add_argument("action", choices=["status", "home", "upload", "run", "halt", "reset", "estop", "tare",
+                                       "record"])
+    dv.add_argument("arg", nargs="*", help="upload: MAP.npz; run: MODE; record: SECONDS OUT.npz")
+    dv.add_argument("--interface", default="socketcan", help="python-can interface (socketcan, pcan, virtual, ...)")
+    dv.add_argument("--channel", default="can0")
+    dv.add_argument("--bitrate", type=int, default=1_000_000)
+    dv.add_argument("--timeout", type=float, default=60.0, help="seconds to wait (home)")
+    dv.set_defaults(func=_cmd_device)
     from . import mapcli
 
     mapcli.add_parser(sub)

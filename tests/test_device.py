@@ -149,3 +149,26 @@ def test_pc_heartbeat_loss_in_a_mode_is_a_host_link_fault(dev):
     finally:
         dev.write(0x1016, 1, "I", 0, raise_faults=False)  # off again for the tests that follow
         dev.stop_heartbeat()
+
+
+def test_command_line_talks_to_the_device(dev, tmp_path, capsys):
+    """`gard device ...` on the same virtual channel as the fixture's device."""
+    import json
+
+    from pygard.cli import main
+
+    assert main(["device", "status", "--interface", "virtual", "--channel", "gard-test"]) == 0
+    st = json.loads(capsys.readouterr().out)
+    assert st["homed"] and st["state"] in ("ready", "running", "protective_stop")
+    m = workspace_map(E.shape("circle").mrm)
+    m.save(tmp_path / "c.npz")
+    assert main(["device", "upload", str(tmp_path / "c.npz"), "--interface", "virtual",
+                 "--channel", "gard-test"]) == 0
+    up = json.loads(capsys.readouterr().out)
+    assert up["map"]["crc"] == zlib.crc32(encode_map(m))
+    assert main(["device", "record", "0.3", str(tmp_path / "t.npz"), "--interface", "virtual",
+                 "--channel", "gard-test"]) == 0
+    rec = json.loads(capsys.readouterr().out)
+    assert rec["rows"] > 0 and np.load(tmp_path / "t.npz")["pos_mm"].shape[1] == 2
+    assert main(["device", "run", "--interface", "virtual", "--channel", "gard-test"]) == 2  # no mode
+    assert "run needs a mode" in capsys.readouterr().err
