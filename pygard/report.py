@@ -116,7 +116,7 @@ def _plots(results, out: Path) -> None:
     r = results["transparent_30kg"]
     tel = r["_telemetry"]
     t = tel.t_s - tel.t_s[0]
-    sel = slice(2000, 6000)
+    sel = (t >= 2.0) & (t <= 6.0)  # by time: HIL rows are per tick, device rows per TPDO set
     axs[0].plot(t[sel], tel.desired_mm_s[sel, 0], label="desired x", lw=0.8)
     axs[0].plot(t[sel], tel.vel_mm_s[sel, 0], label="measured x", lw=0.8, ls="--")
     axs[0].set_title("Transparent 30 kg: desired vs measured velocity", fontsize=8)
