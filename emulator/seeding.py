@@ -24,12 +24,12 @@ def stream(seed: int, name: str) -> np.random.Generator:
     return np.random.Generator(np.random.PCG64(np.random.SeedSequence(entropy=int(seed), spawn_key=(key,))))
 
 
-class NormalBlock:
-    """Scalar standard-normal draws served from pre-generated blocks.
+class _Block:
+    """Scalar draws served from pre-generated blocks.
 
     A numpy call per scalar costs about a microsecond; drawing 4096 at a
     time and handing them out as Python floats costs tens of nanoseconds.
-    The sequence is identical to ``gen.standard_normal`` drawn in blocks.
+    The sequence is identical to the generator's draws made in blocks.
     """
 
     __slots__ = ("_gen", "_size", "_buf", "_i")
@@ -40,30 +40,31 @@ class NormalBlock:
         self._buf: List[float] = []
         self._i = 0
 
+    def _draw(self, n: int):
+        raise TypeError("use NormalBlock or UniformBlock")
+
     def next(self) -> float:
         i = self._i
         if i >= len(self._buf):
-            self._buf = self._gen.standard_normal(self._size).tolist()
+            self._buf = self._draw(self._size).tolist()
             i = 0
         self._i = i + 1
         return self._buf[i]
 
 
-class UniformBlock:
-    """Scalar uniform [0, 1) draws served from pre-generated blocks."""
+class NormalBlock(_Block):
+    """Standard-normal draws (``gen.standard_normal`` in blocks)."""
 
-    __slots__ = ("_gen", "_size", "_buf", "_i")
+    __slots__ = ()
 
-    def __init__(self, gen: np.random.Generator, size: int = 4096):
-        self._gen = gen
-        self._size = size
-        self._buf: List[float] = []
-        self._i = 0
+    def _draw(self, n: int):
+        return self._gen.standard_normal(n)
 
-    def next(self) -> float:
-        i = self._i
-        if i >= len(self._buf):
-            self._buf = self._gen.random(self._size).tolist()
-            i = 0
-        self._i = i + 1
-        return self._buf[i]
+
+class UniformBlock(_Block):
+    """Uniform [0, 1) draws (``gen.random`` in blocks)."""
+
+    __slots__ = ()
+
+    def _draw(self, n: int):
+        return self._gen.random(n)
