@@ -271,18 +271,31 @@ static int tile_uniform(const gard_grid_t *g, const uint8_t *t, uint32_t *v)
     return 1;
 }
 
+/* Tile rows [ty0, ty1) a shape's row range touches inside the grid; 0 if none. */
+static int shape_tile_rows(const gard_grid_t *g, const gard_grid_shape_t *s, uint32_t *ty0,
+                           uint32_t *ty1)
+{
+    const int32_t y0 = s->y0 < 0 ? 0 : s->y0;
+    const int32_t y1 = s->y1 > (int32_t)g->height ? (int32_t)g->height : s->y1;
+    if (y1 <= y0) {
+        return 0;
+    }
+    *ty0 = (uint32_t)y0 >> GARD_TILE_SHIFT;
+    *ty1 = ((uint32_t)(y1 - 1) >> GARD_TILE_SHIFT) + 1u;
+    return 1;
+}
+
 /* Counting pass: slots one shape needs, marking the uniform tiles it counted. */
 static uint32_t paint_count(gard_grid_t *g, const gard_grid_shape_t *s, uint32_t value)
 {
     uint32_t need = 0;
     band_t b;
-    int32_t y0 = s->y0 < 0 ? 0 : s->y0;
-    int32_t y1 = s->y1 > (int32_t)g->height ? (int32_t)g->height : s->y1;
-    if (y1 <= y0) {
+    uint32_t ty0;
+    uint32_t ty1;
+    if (!shape_tile_rows(g, s, &ty0, &ty1)) {
         return 0;
     }
-    for (uint32_t ty = (uint32_t)y0 >> GARD_TILE_SHIFT;
-         ty <= ((uint32_t)(y1 - 1) >> GARD_TILE_SHIFT); ty++) {
+    for (uint32_t ty = ty0; ty < ty1; ty++) {
         if (!band_collect(g, s, ty, &b)) {
             continue;
         }
@@ -310,13 +323,12 @@ static void paint_apply(gard_grid_t *g, const gard_grid_shape_t *s, uint32_t val
                         int32_t bbox[4])
 {
     band_t b;
-    int32_t y0 = s->y0 < 0 ? 0 : s->y0;
-    int32_t y1 = s->y1 > (int32_t)g->height ? (int32_t)g->height : s->y1;
-    if (y1 <= y0) {
+    uint32_t ty0;
+    uint32_t ty1;
+    if (!shape_tile_rows(g, s, &ty0, &ty1)) {
         return;
     }
-    for (uint32_t ty = (uint32_t)y0 >> GARD_TILE_SHIFT;
-         ty <= ((uint32_t)(y1 - 1) >> GARD_TILE_SHIFT); ty++) {
+    for (uint32_t ty = ty0; ty < ty1; ty++) {
         if (!band_collect(g, s, ty, &b)) {
             continue;
         }
