@@ -55,22 +55,34 @@ if(GARD_BUILD_TESTS)
 endif()
 
 # Cross builds only: the same unit tests on an emulated Cortex-M4F (qemu
-# mps2-an386, semihosting), so the single-precision FPU and the Thumb code
-# are what is tested. Off by default.
-option(GARD_FW_QEMU_TESTS "Run the firmware tests on qemu-system-arm (cross builds)" OFF)
-if(CMAKE_CROSSCOMPILING AND GARD_FW_QEMU_TESTS)
-  find_program(GARD_FW_QEMU qemu-system-arm REQUIRED)
-  enable_testing()
+# mps2-an386, semihosting; start-up and linker script from qemu/), so the
+# single-precision FPU and the Thumb code are what is tested. Off by default.
+# gard_fw_tick_cost.elf (always built in cross builds; run by
+# scripts/target_smoke.sh): the instructions of every kind of tick.
+if(CMAKE_CROSSCOMPILING)
+  set(GARD_QEMU_DIR ${PROJECT_SOURCE_DIR}/qemu)
   add_library(gard_fw_fake_m4 STATIC tests/fake_hal.c tests/test_util.c)
   target_include_directories(gard_fw_fake_m4 PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/tests)
   target_link_libraries(gard_fw_fake_m4 PUBLIC gard_fw)
   target_compile_options(gard_fw_fake_m4 PRIVATE ${GARD_WARNINGS} ${GARD_FP_FLAGS})
-  foreach(t canopen cia402 ads1232 homing safety fw)
-    add_executable(gard_fw_m4_test_${t} tests/test_${t}.c tests/qemu/startup.c)
-    target_link_libraries(gard_fw_m4_test_${t} PRIVATE gard_fw_fake_m4 m)
-    target_compile_options(gard_fw_m4_test_${t} PRIVATE ${GARD_WARNINGS} ${GARD_FP_FLAGS})
-    target_link_options(gard_fw_m4_test_${t} PRIVATE --specs=rdimon.specs
-                        -T ${CMAKE_CURRENT_SOURCE_DIR}/tests/qemu/mps2_an386.ld)
+  function(gard_fw_qemu_elf name)
+    add_executable(${name} ${ARGN} ${GARD_QEMU_DIR}/startup_semihost.c)
+    target_include_directories(${name} PRIVATE ${GARD_QEMU_DIR})
+    target_link_libraries(${name} PRIVATE gard_fw_fake_m4 gard_core m)
+    target_compile_options(${name} PRIVATE ${GARD_WARNINGS} ${GARD_FP_FLAGS})
+    target_link_options(${name} PRIVATE -nostartfiles -L${GARD_QEMU_DIR}
+                        -T${GARD_QEMU_DIR}/mps2_an386.ld)
+    set_target_properties(${name} PROPERTIES SUFFIX ".elf")
+  endfunction()
+  gard_fw_qemu_elf(gard_fw_tick_cost tests/tick_cost.c port/stm32f4/memory.c)
+  target_include_directories(gard_fw_tick_cost PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/port/stm32f4)
+endif()
+option(GARD_FW_QEMU_TESTS "Run the firmware tests on qemu-system-arm (cross builds)" OFF)
+if(CMAKE_CROSSCOMPILING AND GARD_FW_QEMU_TESTS)
+  find_program(GARD_FW_QEMU qemu-system-arm REQUIRED)
+  enable_testing()
+  foreach(t canopen cia402 ads1232 homing safety fw sdo status)
+    gard_fw_qemu_elf(gard_fw_m4_test_${t} tests/test_${t}.c)
     add_test(NAME firmware_m4_${t}
              COMMAND ${GARD_FW_QEMU} -M mps2-an386 -nographic
                      -semihosting-config enable=on,target=native
@@ -118,6 +130,7 @@ if(CMAKE_CROSSCOMPILING)
   # QEMU 7.2 has no CCM (stm32f405_qemu.ld) and clocks its timer model at a
   # fixed 1 GHz whatever the RCC says.
   gard_stm32f4_elf(gard_stm32f405_smoke stm32f405_qemu.ld ${GARD_STM32F4_DIR}/smoke.c)
+  target_include_directories(gard_stm32f405_smoke PRIVATE ${PROJECT_SOURCE_DIR}/qemu)
   target_compile_definitions(gard_stm32f405_smoke PRIVATE GARD_PORT_QEMU_SMOKE
                              GARD_PORT_TIM2_CLK_HZ=1000000000u)
 endif()

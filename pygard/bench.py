@@ -213,19 +213,60 @@ def target_figures(build_dir="build/stm32f405") -> dict:
             out["core_step_instructions_mean"] = instr
             out["core_step_instructions_worst"] = worst * 1000 / 8  # 1 us resolution = 125 instructions
             out["core_step_fraction_of_1khz_tick_at_168mhz"] = instr / 168e6 / 1e-3
-        # The whole firmware tick in the deterministic run (first block of the
-        # file): QEMU models no CAN or GPIO, so the device sits in protective
-        # stop with absent drives and stuck ADCs; its ticks still run every
-        # part (CAN master, ADC reads with their SCLK waits, supervisor,
-        # telemetry) but not the core step, which a RUNNING tick adds.
         t = re.search(r"tick duration max (\d+) us", smoke.read_text())
-        if t:
-            out["tick_instructions_worst_stopped"] = int(t.group(1)) * 1000 / 8
-            if "core_step_instructions_worst" in out:
-                out["tick_instructions_worst"] = (out["tick_instructions_worst_stopped"]
-                                                  + out["core_step_instructions_worst"])
-                out["tick_instructions_worst_is"] = "estimate: stopped tick + worst core step"
+        if t:  # the device with absent CAN/ADCs (QEMU): every tick a stopped one
+            out["tick_instructions_worst_stopped_smoke"] = int(t.group(1)) * 1000 / 8
+    out.update(tick_cost_figures(root / build_dir))
     out.setdefault("tick_instructions_worst", None)
+    return out
+
+
+def tick_cost_figures(build: "Path") -> dict:
+    """Instructions per control tick on the Cortex-M4F, by state and mode.
+
+    Two QEMU runs of scripts/target_smoke.sh: gard_fw_tick_cost.elf counts
+    the firmware's own instructions per tick (the port's buffers and
+    configuration, fake drives and ADCs, HAL callbacks excluded) and the HAL
+    calls it makes per tick; the STM32F405 smoke run counts the port's HAL
+    code per call. A phase's worst tick is bounded by its worst firmware
+    tick plus its most calls of each kind times that call's cost."""
+    import re
+
+    out: dict = {}
+    tc, smoke = build / "target-tick-cost.txt", build / "target-smoke.txt"
+    if not tc.exists() or not smoke.exists():
+        return out
+    h = re.search(r"^hal_cost (.*)$", smoke.read_text(), re.M)
+    if not h:
+        return out
+    words = h.group(1).split()
+    hal = {k: int(v) for k, v in zip(words[::2], words[1::2])}
+    phases = {}
+    for m in re.finditer(r"^tick_cost (\S+) ticks (\d+) median (\d+) p99 (\d+) max (\d+) calls (.*)$",
+                         tc.read_text(), re.M):
+        w = m.group(6).split()
+        calls = {k: int(v) for k, v in zip(w[::2], w[1::2])}
+        hal_max = sum(n * hal.get(k, 0) for k, n in calls.items())
+        phases[m.group(1)] = {"ticks": int(m.group(2)), "firmware_median": int(m.group(3)),
+                              "firmware_p99": int(m.group(4)), "firmware_max": int(m.group(5)),
+                              "hal_max": hal_max, "worst": int(m.group(5)) + hal_max}
+    if not phases:
+        return out
+    out["tick_instructions"] = phases
+    out["hal_instructions_per_call"] = hal
+    worst = max(phases.items(), key=lambda kv: kv[1]["worst"])
+    out["tick_instructions_worst"] = worst[1]["worst"]
+    out["tick_instructions_worst_phase"] = worst[0]
+    running = {k: v for k, v in phases.items() if k.startswith("running_")}
+    steady = {k: v for k, v in running.items() if "background" not in k}
+    if steady:
+        out["tick_instructions_worst_running_steady"] = max(v["worst"] for v in steady.values())
+    out["tick_fraction_of_1khz_at_168mhz_worst"] = out["tick_instructions_worst"] / 168e3
+    for key, pat in (("background_paint_instructions", r"^background_paint instructions (\d+)"),
+                     ("background_tile_instructions_max", r"^background_step tiles \d+ median \d+ max (\d+)")):
+        m = re.search(pat, tc.read_text(), re.M)
+        if m:
+            out[key] = int(m.group(1))
     return out
 
 

@@ -5,7 +5,10 @@
 #   1. deterministic: -icount shift=3,sleep=off (every instruction 8 ns,
 #      virtual time independent of the host), polling main loop: strict
 #      tick-timing checks;
-#   2. real time, the device's WFI main loop: the sleep/wake path.
+#   2. real time, the device's WFI main loop: the sleep/wake path;
+# then the firmware's instructions per tick in every state and mode
+# (gard_fw_tick_cost.elf on -M mps2-an386, -icount shift=6: firmware/tests/
+# tick_cost.c), and the size budget.
 # Exits non-zero when the build, a smoke check or a budget fails.
 # GARD_TARGET_BUILD overrides the build directory (default build/stm32f405).
 set -euo pipefail
@@ -14,7 +17,7 @@ build=${GARD_TARGET_BUILD:-build/stm32f405}
 
 cmake -S . -B "$build" -DCMAKE_TOOLCHAIN_FILE=cmake/arm-none-eabi.cmake \
   -DCMAKE_BUILD_TYPE=MinSizeRel >/dev/null
-cmake --build "$build" -j2 --target gard_stm32f405 gard_stm32f405_smoke
+cmake --build "$build" -j2 --target gard_stm32f405 gard_stm32f405_smoke gard_fw_tick_cost
 
 elf="$build/firmware/gard_stm32f405_smoke.elf"
 smoke() {
@@ -26,6 +29,12 @@ echo "== QEMU netduinoplus2, -icount shift=3 (8 ns per instruction), polling mai
 smoke -icount shift=3,sleep=off 2>&1 | tee "$build/target-smoke.txt"
 echo "== QEMU netduinoplus2, real time, WFI main loop"
 smoke -append wfi 2>&1 | tee -a "$build/target-smoke.txt"
+
+echo "== instructions per tick: the port's buffers, fake drives and ADCs (QEMU mps2-an386, -icount shift=6)"
+timeout 300 qemu-system-arm -M mps2-an386 -nographic -monitor none -serial none \
+  -semihosting-config enable=on,target=native -icount shift=6,sleep=off \
+  -kernel "$build/firmware/gard_fw_tick_cost.elf" 2>&1 | tee "$build/target-tick-cost.txt"
+grep -q '^TICK COST OK' "$build/target-tick-cost.txt" || { echo "tick cost run FAILED"; exit 1; }
 
 echo "== size and stack (scripts/target_size.py)"
 python3 scripts/target_size.py --elf "$build/firmware/gard_stm32f405.elf" > "$build/target-size.json" \

@@ -33,8 +33,10 @@ for h in build/fuzz/*/tests/fuzz/fuzz_*; do
 done
 
 cmake -S . -B build/stm32f405 -DCMAKE_TOOLCHAIN_FILE=cmake/arm-none-eabi.cmake \
-  -DCMAKE_BUILD_TYPE=MinSizeRel >/dev/null
+  -DCMAKE_BUILD_TYPE=MinSizeRel -DGARD_FW_QEMU_TESTS=ON >/dev/null
 cmake --build build/stm32f405 -j2
+# The firmware's C unit tests on an emulated Cortex-M4F (qemu mps2-an386).
+ctest --test-dir build/stm32f405/firmware --output-on-failure | tail -n 3
 echo "Cortex-M4F object sizes (text data bss):"
 find build/stm32f405 -name '*.a' -exec arm-none-eabi-size -t {} + | tail -n 1
 

@@ -153,6 +153,7 @@ void gard_ctrl_reset(gard_ctrl_t *c)
     c->vlp_dir[0] = c->dir[0];
     c->vlp_dir[1] = c->dir[1];
     c->vlp_mm[0] = c->vlp_mm[1] = 0.0f;
+    c->search = (gard_ievc_search_t){0};
 }
 
 gard_status_t gard_ctrl_set_mode(gard_ctrl_t *c, uint32_t mode, const float pos_mm[2])
@@ -175,6 +176,7 @@ gard_status_t gard_ctrl_set_mode(gard_ctrl_t *c, uint32_t mode, const float pos_
     c->vlp_dir[1] = c->dir[1];
     c->vlp_mm[0] = pos_mm[0];
     c->vlp_mm[1] = pos_mm[1];
+    c->search = (gard_ievc_search_t){0};
     return GARD_OK;
 }
 
@@ -237,7 +239,7 @@ static void limit_output(const gard_ctrl_params_t *p, const float v_prev[2], con
 /* Follow the map at path speed from q along dir; reverses at dead ends.
  * Updates dir; returns the velocity. */
 static void march(const gard_ctrl_t *c, const float q[2], float dir[2], float v[2],
-                  uint32_t *flags)
+                  uint32_t *flags, gard_ievc_search_t *search)
 {
     const gard_view_t view = gard_view_of_map(c->map);
     const float speed = c->params.path_speed_mm_s;
@@ -245,14 +247,14 @@ static void march(const gard_ctrl_t *c, const float q[2], float dir[2], float v[
     ip.centerline = c->params.path_centerline;
     float want[2] = {speed * dir[0], speed * dir[1]};
     uint32_t f = 0;
-    (void)gard_ievc_step(&ip, c->rings, c->map, &view, q, want, v, &f);
+    (void)gard_ievc_step_search(&ip, c->rings, c->map, &view, q, want, v, &f, search);
     if (speed > 0.0f && (f & (GARD_FLAG_BLOCKED | GARD_FLAG_LOST)) != 0u) {
         dir[0] = -dir[0];
         dir[1] = -dir[1];
         want[0] = -want[0];
         want[1] = -want[1];
         f = GARD_FLAG_REVERSED;
-        (void)gard_ievc_step(&ip, c->rings, c->map, &view, q, want, v, &f);
+        (void)gard_ievc_step_search(&ip, c->rings, c->map, &view, q, want, v, &f, search);
     }
     const float n = gard_norm2(v[0], v[1]);
     if (n > GARD_IEVC_SPEED_EPS_MM_S) {
@@ -301,14 +303,15 @@ gard_status_t gard_ctrl_step(gard_ctrl_t *c, const gard_ctrl_input_t *in,
 
     switch (c->mode) {
     case GARD_MODE_POWERED:
-        march(c, in->pos_mm, dir, v, &flags);
+        march(c, in->pos_mm, dir, v, &flags, &c->search);
         break;
     case GARD_MODE_TRANSPARENT:
     case GARD_MODE_AAN_HARD: {
         const gard_view_t view = gard_view_of_map(c->map);
         float vd[2];
         (void)gard_admittance_step(&adm, &p->admittance, force, dt, vd);
-        (void)gard_ievc_step(&p->ievc, c->rings, c->map, &view, in->pos_mm, vd, v, &flags);
+        (void)gard_ievc_step_search(&p->ievc, c->rings, c->map, &view, in->pos_mm, vd, v,
+                                    &flags, &c->search);
         uses_admittance = 1;
         break;
     }
@@ -326,7 +329,8 @@ gard_status_t gard_ctrl_step(gard_ctrl_t *c, const gard_ctrl_input_t *in,
         force[0] = fo[0];
         force[1] = fo[1];
         (void)gard_admittance_step(&adm, &p->admittance, force, dt, vd);
-        (void)gard_ievc_step(&p->ievc, c->rings, c->map, &view, in->pos_mm, vd, v, &flags);
+        (void)gard_ievc_step_search(&p->ievc, c->rings, c->map, &view, in->pos_mm, vd, v,
+                                    &flags, &c->search);
         uses_admittance = 1;
         break;
     }
@@ -337,7 +341,7 @@ gard_status_t gard_ctrl_step(gard_ctrl_t *c, const gard_ctrl_input_t *in,
             flags |= GARD_FLAG_VLP_WAITING;
         } else {
             float vv[2];
-            march(c, vlp, vlp_dir, vv, &flags);
+            march(c, vlp, vlp_dir, vv, &flags, NULL);
             vlp[0] += vv[0] * dt;
             vlp[1] += vv[1] * dt;
         }
@@ -350,7 +354,8 @@ gard_status_t gard_ctrl_step(gard_ctrl_t *c, const gard_ctrl_input_t *in,
         const gard_view_t view = outer_view(c);
         float vd[2];
         (void)gard_admittance_step(&adm, &p->admittance, force, dt, vd);
-        (void)gard_ievc_step(&p->ievc, c->rings, c->map, &view, in->pos_mm, vd, v, &flags);
+        (void)gard_ievc_step_search(&p->ievc, c->rings, c->map, &view, in->pos_mm, vd, v,
+                                    &flags, &c->search);
         uses_admittance = 1;
         break;
     }

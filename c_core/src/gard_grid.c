@@ -350,11 +350,15 @@ static void paint_apply(gard_grid_t *g, const gard_grid_shape_t *s, uint32_t val
             if (c == COVER_NONE) {
                 continue;
             }
+            /* Publish the index entry before a slot is freed (its first
+             * bytes become the free-list link): a reader that preempts the
+             * painter sees the old tile or the new one, never the link. */
             if (c == COVER_FULL) {
-                if (*e < GARD_GRID_UNIFORM) {
-                    slot_release(g, *e);
-                }
+                const uint16_t old_e = *e;
                 *e = (uint16_t)(GARD_GRID_UNIFORM | value);
+                if (old_e < GARD_GRID_UNIFORM) {
+                    slot_release(g, old_e);
+                }
                 continue;
             }
             if (*e >= GARD_GRID_UNIFORM) {
@@ -370,8 +374,9 @@ static void paint_apply(gard_grid_t *g, const gard_grid_shape_t *s, uint32_t val
             paint_tile_rows(g, t, &b, tx, value);
             uint32_t uv;
             if (tile_uniform(g, t, &uv)) {
-                slot_release(g, *e);
+                const uint16_t slot = *e;
                 *e = (uint16_t)(GARD_GRID_UNIFORM | uv);
+                slot_release(g, slot);
             }
         }
     }
@@ -616,7 +621,7 @@ int gard_grid_region_uniform(const gard_grid_t *g, int32_t x0, int32_t y0,
                 if (e < GARD_GRID_UNIFORM) {
                     return 0;
                 }
-                const uint8_t ev = (uint8_t)(e & 0xFFu);
+                const uint8_t ev = (uint8_t)(e & (g->bits == 1u ? 1u : 0xFFu)); /* no mark */
                 if (have && ev != v) {
                     return 0;
                 }

@@ -324,10 +324,78 @@ static void aim(uint32_t variant, const gard_ring_point_t *pt, int32_t cx, int32
     *dy = ty / len;
 }
 
+/* 1 when every view cell within `r` map cells of (cx, cy) is prohibited,
+ * judged from the tile index alone (uniform tiles): O(tiles), no cell read. */
+static int none_permitted_near(const gard_view_t *view, int32_t cx, int32_t cy, int32_t r)
+{
+    uint8_t v = 0;
+    const int32_t x0 = (cx - r) >> view->shift, y0 = (cy - r) >> view->shift;
+    const int32_t x1 = ((cx + r) >> view->shift) + 1, y1 = ((cy + r) >> view->shift) + 1;
+    return gard_grid_region_uniform(view->grid, x0, y0, x1, y1, view->outside, &v) &&
+           (uint8_t)(v - view->lo) >= view->span;
+}
+
+/* Recovery: the nearest ring that holds a permitted cell, smallest first.
+ * With a search state, at most GARD_IEVC_RECOVERY_POINTS ring points per
+ * call (at least one ring): a search that runs out resumes at the next
+ * call for the same cell, and a find makes the next call start one ring
+ * inside it (the handle closes in at a fraction of a cell per step). Returns the ring index of the
+ * find with *k its point, 0 when searching on, -1 when nothing is
+ * permitted within r_max. */
+static int32_t recover(const gard_ring_cache_t *rings, const gard_view_t *view, int32_t cx,
+                       int32_t cy, float vx, float vy, gard_ievc_search_t *search, int32_t *k)
+{
+    uint32_t r0 = rings->r_min;
+    uint32_t spent = 0;
+    if (search != NULL) {
+        if (search->next_r != 0u && search->cx == cx && search->cy == cy) {
+            r0 = search->next_r;
+        } else if (search->found_r != 0u) {
+            r0 = search->found_r > rings->r_min ? search->found_r - 1u : rings->r_min;
+        }
+        search->next_r = 0u;
+    }
+    if (r0 == rings->r_min && none_permitted_near(view, cx, cy, (int32_t)rings->r_max)) {
+        r0 = rings->r_max + 1u;
+    }
+    for (uint32_t rr = r0; rr <= rings->r_max; rr++) {
+        const uint32_t s0 = rings->start[rr - rings->r_min];
+        const uint32_t rn = rings->start[rr - rings->r_min + 1u] - s0;
+        if (search != NULL && spent != 0u && spent + rn > GARD_IEVC_RECOVERY_POINTS) {
+            search->cx = cx;
+            search->cy = cy;
+            search->next_r = rr;
+            return 0;
+        }
+        spent += rn;
+        *k = scan_ring(rings->points + s0, rn, view, cx, cy, vx, vy);
+        if (*k >= 0) {
+            if (search != NULL) {
+                search->found_r = rr;
+            }
+            return (int32_t)rr;
+        }
+    }
+    if (search != NULL) {
+        search->found_r = 0u;
+    }
+    return -1;
+}
+
 gard_status_t gard_ievc_step(const gard_ievc_params_t *params, const gard_ring_cache_t *rings,
                              const gard_map_t *map, const gard_view_t *view,
                              const float p_mm[2], const float v_mm_s[2], float v_out_mm_s[2],
                              uint32_t *flags)
+{
+    return gard_ievc_step_search(params, rings, map, view, p_mm, v_mm_s, v_out_mm_s, flags,
+                                 NULL);
+}
+
+gard_status_t gard_ievc_step_search(const gard_ievc_params_t *params,
+                                    const gard_ring_cache_t *rings, const gard_map_t *map,
+                                    const gard_view_t *view, const float p_mm[2],
+                                    const float v_mm_s[2], float v_out_mm_s[2],
+                                    uint32_t *flags, gard_ievc_search_t *search)
 {
     if (params == NULL || rings == NULL || rings->points == NULL || map == NULL ||
         view == NULL || view->grid == NULL || p_mm == NULL || v_mm_s == NULL ||
@@ -371,6 +439,10 @@ gard_status_t gard_ievc_step(const gard_ievc_params_t *params, const gard_ring_c
     float dy;
     if (best >= 0) {
         uint32_t target = (uint32_t)best;
+        if (search != NULL) {
+            search->next_r = 0u; /* candidates again: a later recovery starts afresh */
+            search->found_r = 0u;
+        }
         int band = 0;
         int open = 0;
         const uint32_t mid = run_middle(ring, n, view, cx, cy, target, &band, &open);
@@ -422,24 +494,39 @@ gard_status_t gard_ievc_step(const gard_ievc_params_t *params, const gard_ring_c
     v_out_mm_s[0] = 0.0f;
     v_out_mm_s[1] = 0.0f;
     if (here || scan_ring(ring, n, view, cx, cy, vx, vy) >= 0) {
+        if (search != NULL) {
+            search->next_r = 0u;
+            search->found_r = 0u;
+        }
         *flags |= f | GARD_FLAG_BLOCKED;
         return GARD_OK;
     }
-    /* Recovery: nearest ring that holds a permitted cell. */
-    for (uint32_t rr = rings->r_min; rr <= rings->r_max; rr++) {
-        const gard_ring_point_t *rp = rings->points + rings->start[rr - rings->r_min];
-        const uint32_t rn =
-            rings->start[rr - rings->r_min + 1u] - rings->start[rr - rings->r_min];
-        const int32_t k = scan_ring(rp, rn, view, cx, cy, vx, vy);
-        if (k >= 0) {
-            aim(GARD_IEVC_SUBCELL, &rp[k], cx, cy, fx, fy, &dx, &dy);
-            const float s = speed < params->recovery_speed_mm_s ? speed
-                                                                : params->recovery_speed_mm_s;
-            v_out_mm_s[0] = s * dx;
-            v_out_mm_s[1] = s * dy;
-            *flags |= f | GARD_FLAG_RECOVERING;
-            return GARD_OK;
+    int32_t k = -1;
+    const int32_t rr = recover(rings, view, cx, cy, vx, vy, search, &k);
+    if (rr > 0) {
+        aim(GARD_IEVC_SUBCELL,
+            &rings->points[rings->start[(uint32_t)rr - rings->r_min] + (uint32_t)k], cx, cy, fx,
+            fy, &dx, &dy);
+        if (search != NULL) {
+            search->dir[0] = dx;
+            search->dir[1] = dy;
         }
+    } else if (rr == 0 && search != NULL && search->found_r != 0u) {
+        /* searching on: keep to the last find's direction meanwhile (the
+         * handle has moved a fraction of a cell since) */
+        dx = search->dir[0];
+        dy = search->dir[1];
+        f |= GARD_FLAG_SEARCHING;
+    } else if (rr == 0) {
+        *flags |= f | GARD_FLAG_BLOCKED | GARD_FLAG_SEARCHING;
+        return GARD_OK;
+    }
+    if (rr >= 0) {
+        const float s = speed < params->recovery_speed_mm_s ? speed : params->recovery_speed_mm_s;
+        v_out_mm_s[0] = s * dx;
+        v_out_mm_s[1] = s * dy;
+        *flags |= f | GARD_FLAG_RECOVERING;
+        return GARD_OK;
     }
     *flags |= f | GARD_FLAG_LOST;
     return GARD_OK;

@@ -194,6 +194,75 @@ static void test_ievc(void)
     CHECK(out[0] == 123.0f);
 }
 
+/* The controller's recovery search is spread over steps (at most
+ * GARD_IEVC_RECOVERY_POINTS ring points each, so an MCU tick stays short)
+ * and ends where the unbounded search does. */
+static void test_ievc_bounded_recovery(void)
+{
+    gard_map_t m;
+    gard_ring_cache_t rc;
+    make_map(&m, 48);
+    make_rings(&rc, RING_MAX);
+    CHECK(gard_map_rect(&m, 2.0f, 20.0f, 62.0f, 21.0f, 1u, NULL) == GARD_OK);
+    const gard_view_t view = gard_view_of_map(&m);
+    const gard_ievc_params_t prm = {0.02f, 10.0f, 0.0f, 0.0f, GARD_IEVC_SUBCELL, 0u};
+    const float v[2] = {40.0f, 0.0f};
+    float ref[2];
+    float out[2];
+    uint32_t flags = 0;
+    /* 3 mm above the band: ~960 ring points to the find */
+    const float far[2] = {30.0f, 24.0f};
+    CHECK(gard_ievc_step(&prm, &rc, &m, &view, far, v, ref, &flags) == GARD_OK);
+    CHECK(flags & GARD_FLAG_RECOVERING);
+    gard_ievc_search_t search = {0};
+    int calls = 0;
+    do {
+        flags = 0;
+        CHECK(gard_ievc_step_search(&prm, &rc, &m, &view, far, v, out, &flags, &search) ==
+              GARD_OK);
+        calls++;
+        if (!(flags & GARD_FLAG_RECOVERING)) {
+            CHECK(flags & GARD_FLAG_SEARCHING);
+            CHECK(flags & GARD_FLAG_BLOCKED);
+            CHECK(out[0] == 0.0f && out[1] == 0.0f);
+        }
+    } while (!(flags & GARD_FLAG_RECOVERING) && calls < 100);
+    CHECK(calls >= 3);
+    CHECK(!(flags & GARD_FLAG_SEARCHING));
+    CHECK(out[0] == ref[0] && out[1] == ref[1]);
+    /* tracking: the next steps start one ring inside the find and keep to
+     * its direction while a ring pair outgrows the budget */
+    for (int k = 0; k < 3; k++) {
+        flags = 0;
+        CHECK(gard_ievc_step_search(&prm, &rc, &m, &view, far, v, out, &flags, &search) ==
+              GARD_OK);
+        CHECK(flags & GARD_FLAG_RECOVERING);
+        CHECK(out[0] == ref[0] && out[1] == ref[1]);
+    }
+    /* Nothing permitted in the tiles around: LOST at once, from the index. */
+    const float empty[2] = {30.0f, 45.0f};
+    search = (gard_ievc_search_t){0};
+    flags = 0;
+    CHECK(gard_ievc_step_search(&prm, &rc, &m, &view, empty, v, out, &flags, &search) ==
+          GARD_OK);
+    CHECK(flags & GARD_FLAG_LOST);
+    /* Mixed tiles but nothing within r_max: LOST after a bounded search. */
+    const float beyond[2] = {30.0f, (84.0f + (float)RING_MAX + 1.5f) * RES};
+    flags = 0;
+    CHECK(gard_ievc_step(&prm, &rc, &m, &view, beyond, v, out, &flags) == GARD_OK);
+    CHECK(flags & GARD_FLAG_LOST);
+    search = (gard_ievc_search_t){0};
+    calls = 0;
+    do {
+        flags = 0;
+        CHECK(gard_ievc_step_search(&prm, &rc, &m, &view, beyond, v, out, &flags, &search) ==
+              GARD_OK);
+        calls++;
+        CHECK(out[0] == 0.0f && out[1] == 0.0f);
+    } while (!(flags & GARD_FLAG_LOST) && calls < 100);
+    CHECK(calls >= 2 && calls < 100);
+}
+
 static void test_admittance(void)
 {
     gard_admittance_t a;
@@ -447,6 +516,7 @@ int main(void)
 {
     test_grid_and_map();
     test_ievc();
+    test_ievc_bounded_recovery();
     test_admittance();
     test_spring();
     test_ctrl();

@@ -36,6 +36,11 @@ extern "C" {
 #define GARD_FW_LINK_EVENT_MS 10u
 #define GARD_FW_LINK_MAX_EMCY_PER_TICK 4u
 
+/* 0x2320:8, the last map edit (docs/device-od.md, "Map edits at run time") */
+#define GARD_FW_EDIT_DONE 0u    /* applied (or none yet) */
+#define GARD_FW_EDIT_PENDING 1u /* queued; the main loop paints it within ms */
+#define GARD_FW_EDIT_NO_MEMORY 2u /* refused: the tile pool cannot hold it, map unchanged */
+
 typedef struct gard_fw_link {
     uint8_t node;
     uint8_t nmt;                 /* GARD_CO_STATE_* */
@@ -71,6 +76,8 @@ typedef struct gard_fw_link {
     uint32_t map_crc, map_gen;
     /* map edit */
     uint8_t edit_shape, edit_value;
+    uint8_t edit_status;   /* 0x2320:8: GARD_FW_EDIT_* */
+    bool edit_pending;     /* cfg.spring_staged: queued for the main loop, which paints it */
     float edit_p[4];
     float poly[2u * GARD_FW_LINK_POLY_MAX];
     uint32_t poly_bytes;

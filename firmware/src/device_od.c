@@ -471,9 +471,10 @@ static uint32_t read_value(const gard_fw_t *fw, uint16_t index, uint8_t sub, uin
         }
         return A_OK;
     case 0x2320u:
-        if (sub == 0u) { v[0] = 7u; }
+        if (sub == 0u) { v[0] = 8u; }
         else if (sub == 1u) { v[0] = l->edit_shape; }
         else if (sub == 2u) { v[0] = l->edit_value; }
+        else if (sub == 8u) { v[0] = l->edit_status; }
         else { put_f(v, l->edit_p[sub - 3u]); }
         return A_OK;
     case 0x2400u:
@@ -845,11 +846,10 @@ static uint32_t map_commit(gard_fw_t *fw)
     return A_OK;
 }
 
-static uint32_t map_edit(gard_fw_t *fw)
+/* The edit's parameters, checked before anything is painted or queued. */
+static uint32_t map_edit_check(const gard_fw_t *fw)
 {
-    gard_fw_link_t *l = &fw->link;
-    gard_rect_t r;
-    gard_status_t st;
+    const gard_fw_link_t *l = &fw->link;
     const float *p = l->edit_p;
     uint32_t k;
     if (l->map == NULL) {
@@ -860,24 +860,31 @@ static uint32_t map_edit(gard_fw_t *fw)
             return GARD_SDO_ABORT_VALUE;
         }
     }
+    if (l->edit_shape != 2u && p[2] <= 0.0f) { /* disc radius, polyline width */
+        return GARD_SDO_ABORT_VALUE;
+    }
+    if (l->edit_shape == 3u && l->poly_bytes < 8u) {
+        return GARD_SDO_ABORT_NO_DATA;
+    }
+    return A_OK;
+}
+
+/* Paint the checked edit (atomic: ENOMEM leaves the map as it was), then
+ * bring the spring field along: queued for the main loop (staged) or in
+ * place. The painter publishes each tile's index entry before it frees a
+ * slot (gard_grid.c), so a tick that preempts a staged paint reads the old
+ * or the new value of each cell. */
+static uint32_t map_edit_apply(gard_fw_t *fw)
+{
+    gard_fw_link_t *l = &fw->link;
+    const float *p = l->edit_p;
+    gard_rect_t r;
+    gard_status_t st;
     memset(&r, 0, sizeof(r));
     switch (l->edit_shape) {
-    case 1u:
-        if (p[2] <= 0.0f) {
-            return GARD_SDO_ABORT_VALUE;
-        }
-        st = gard_map_disc(l->map, p[0], p[1], p[2], l->edit_value, &r);
-        break;
-    case 2u:
-        st = gard_map_rect(l->map, p[0], p[1], p[2], p[3], l->edit_value, &r);
-        break;
+    case 1u: st = gard_map_disc(l->map, p[0], p[1], p[2], l->edit_value, &r); break;
+    case 2u: st = gard_map_rect(l->map, p[0], p[1], p[2], p[3], l->edit_value, &r); break;
     default:
-        if (l->poly_bytes < 8u) {
-            return GARD_SDO_ABORT_NO_DATA;
-        }
-        if (p[2] <= 0.0f) {
-            return GARD_SDO_ABORT_VALUE;
-        }
         st = gard_map_polyline(l->map, l->poly, l->poly_bytes / 8u, p[2], l->edit_value, &r);
         break;
     }
@@ -889,8 +896,8 @@ static uint32_t map_edit(gard_fw_t *fw)
     }
     l->map_gen++;
     if (l->field != NULL && fw->cfg.spring_staged != 0u) {
-        /* an MCU tick cannot absorb a whole update: queued for the main loop
-         * (gard_fw_background_step), which owns the job and the field's tiles */
+        /* masked: a tick's rebuild request may set the pending flags too */
+        const uint32_t saved = fw->hal->critical_enter(fw->hal->ctx);
         if (r.x0 < r.x1 && r.y0 < r.y1) {
             if (!l->spring_pending_edit) {
                 l->spring_pending = r;
@@ -903,6 +910,7 @@ static uint32_t map_edit(gard_fw_t *fw)
             }
             l->spring_pending_edit = true;
         }
+        fw->hal->critical_exit(fw->hal->ctx, saved);
         return A_OK;
     }
     if (l->field != NULL && l->field->valid != 0 && r.x0 < r.x1 && r.y0 < r.y1 &&
@@ -910,6 +918,26 @@ static uint32_t map_edit(gard_fw_t *fw)
         return GARD_SDO_ABORT_NO_MEMORY;
     }
     return A_OK;
+}
+
+/* 0x2320:7. With cfg.spring_staged (the MCU) an edit is only checked and
+ * queued: painting a 50 x 50 mm rectangle takes ~0.18 M instructions, more
+ * than a 1 ms tick at 168 MHz, so gard_fw_background_step paints it and
+ * 0x2320:8 tells when. One edit at a time: while one is queued, the edit
+ * objects, 0x2321 and a map commit answer "device state". */
+static uint32_t map_edit(gard_fw_t *fw)
+{
+    gard_fw_link_t *l = &fw->link;
+    const uint32_t c = map_edit_check(fw);
+    if (c != A_OK) {
+        return c;
+    }
+    if (fw->cfg.spring_staged != 0u) {
+        l->edit_status = GARD_FW_EDIT_PENDING;
+        l->edit_pending = true;
+        return A_OK;
+    }
+    return map_edit_apply(fw);
 }
 
 static uint32_t write_domain(gard_fw_t *fw, uint16_t index, uint32_t offset, const uint8_t *data,
@@ -946,6 +974,9 @@ static uint32_t write_domain(gard_fw_t *fw, uint16_t index, uint32_t offset, con
         return A_OK;
     }
     /* 0x2321 polyline points */
+    if (l->edit_pending) {
+        return GARD_SDO_ABORT_STATE; /* the queued edit still reads them */
+    }
     if (data == NULL && !last) {
         if (total < 8u || total > sizeof(l->poly) || (total % 8u) != 0u) {
             return GARD_SDO_ABORT_LENGTH;
@@ -1092,10 +1123,16 @@ uint32_t gard_fw_od_write(void *ctx, uint16_t index, uint8_t sub, uint32_t offse
         case 6u:
             l->up_crc = gard_co_get_u32(data);
             return A_OK;
-        default: /* 7 commit */
+        default: /* 7 commit; not under a queued edit's paint */
+            if (l->edit_pending) {
+                return GARD_SDO_ABORT_STATE;
+            }
             return (data[0] == 1u) ? map_commit(fw) : GARD_SDO_ABORT_VALUE;
         }
     case 0x2320u:
+        if (l->edit_pending) {
+            return GARD_SDO_ABORT_STATE; /* the queued edit still reads them */
+        }
         if (sub == 1u) {
             if (data[0] < 1u) { return GARD_SDO_ABORT_TOO_LOW; }
             if (data[0] > 3u) { return GARD_SDO_ABORT_TOO_HIGH; }
@@ -1236,7 +1273,19 @@ int32_t gard_fw_background_step(gard_fw_t *fw, uint32_t max_tiles)
         return GARD_FW_EINVAL;
     }
     gard_fw_link_t *l = &fw->link;
-    if (l->field == NULL || l->map == NULL) {
+    if (l->map == NULL) {
+        return 0;
+    }
+    if (l->edit_pending) {
+        /* A queued map edit, unmasked: the tick reads the map meanwhile.
+         * edit_pending is cleared last (after the call's stores), so the
+         * tick refuses new edits until this one is in. */
+        const uint32_t c = map_edit_apply(fw);
+        l->edit_status = c == A_OK ? GARD_FW_EDIT_DONE : GARD_FW_EDIT_NO_MEMORY;
+        l->edit_pending = false;
+        return 1 + (l->spring_job.active || l->spring_pending_edit ? 1 : 0);
+    }
+    if (l->field == NULL) {
         return 0;
     }
     /* Take what the tick queued, with the tick masked for these few stores

@@ -623,6 +623,7 @@ static uint32_t field_hash(void)
 static void test_map_edit_staged(void)
 {
     float p[2] = {100.0f, 100.0f}, frac = 0.0f, g[2];
+    uint32_t gen0 = 0u, gen1 = 0u;
     int32_t left;
     int calls = 0;
     uint32_t staged;
@@ -636,7 +637,22 @@ static void test_map_edit_staged(void)
     CHECK_EQ(wrf(0x2320u, 4u, 100.0f), 0u);
     CHECK_EQ(wrf(0x2320u, 5u, 10.0f), 0u);
     CHECK_EQ(wr(0x2320u, 7u, 1u, 1u), 0u);
-    CHECK_EQ(gard_map_permitted_at(&MAP, 100.0f, 100.0f), 1); /* the map at once */
+    /* queued, not painted: the main loop paints it (0x2320:8 = 1 pending) */
+    CHECK_EQ(gard_map_permitted_at(&MAP, 100.0f, 100.0f), 0);
+    CHECK_EQ(rd(0x2320u, 8u, &staged), 0u);
+    CHECK_EQ(staged, 1u);
+    CHECK_EQ(rd(0x2300u, 7u, &gen0), 0u);
+    /* one edit at a time: its objects and a commit are refused meanwhile */
+    CHECK_EQ(wrf(0x2320u, 3u, 50.0f), 0x08000022u);
+    CHECK_EQ(wr(0x2320u, 7u, 1u, 1u), 0x08000022u);
+    CHECK_EQ(wr(0x2310u, 7u, 1u, 1u), 0x08000022u);
+    CHECK_EQ(download(0x2321u, 0u, (const uint8_t *)p, 8u), 0x08000022u);
+    CHECK(gard_fw_background_step(&FW, 1u) > 0);         /* the paint */
+    CHECK_EQ(gard_map_permitted_at(&MAP, 100.0f, 100.0f), 1);
+    CHECK_EQ(rd(0x2320u, 8u, &staged), 0u);
+    CHECK_EQ(staged, 0u);
+    CHECK_EQ(rd(0x2300u, 7u, &gen1), 0u);
+    CHECK_EQ(gen1, gen0 + 1u);
     gard_spring_sample(&FIELD, p, &frac, g);
     CHECK(frac > 0.5f);                                   /* the field not yet */
     while ((left = gard_fw_background_step(&FW, 1u)) > 0) {

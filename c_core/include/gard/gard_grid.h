@@ -80,7 +80,9 @@ static inline uint8_t gard_grid_get(const gard_grid_t *g, int32_t x, int32_t y,
     const uint16_t e = g->index[(uint32_t)(y >> GARD_TILE_SHIFT) * g->tiles_x +
                                 (uint32_t)(x >> GARD_TILE_SHIFT)];
     if (e >= GARD_GRID_UNIFORM) {
-        return (uint8_t)(e & 0xFFu);
+        /* 1-bit grids: bits 1..7 of a uniform entry are the painter's
+         * counting mark, invisible here so a reader may preempt a paint */
+        return (uint8_t)(e & (g->bits == 1u ? 1u : 0xFFu));
     }
     const uint8_t *t = g->pool + (size_t)e * g->tile_bytes;
     if (g->bits == 1) {

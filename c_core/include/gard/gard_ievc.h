@@ -45,8 +45,12 @@
  *    edit): if the current cell is permitted, output 0 (BLOCKED); otherwise
  *    search the cached rings from the smallest up for the nearest permitted
  *    cell and move toward it at min(|V|, recovery_speed) (RECOVERING); if
- *    nothing is permitted within r_max, output 0 (LOST). Bounded cost:
- *    at most every cached ring point once.
+ *    nothing is permitted within r_max, output 0 (LOST). When the tile
+ *    index shows nothing permitted within r_max, LOST costs O(tiles).
+ *    Cost: gard_ievc_step visits at most every cached ring point once
+ *    (6568 points, ~0.4 M Cortex-M4F instructions for r_max 32: too much
+ *    for one MCU tick); gard_ievc_step_search (the controller's) spreads
+ *    the search over steps, GARD_IEVC_RECOVERY_POINTS points each.
  *  - Variant GARD_IEVC_PAPER aims at the integer candidate offset from the
  *    current cell, as Algorithm 1; GARD_IEVC_SUBCELL (default) aims from
  *    the exact position at the candidate cell's centre.
@@ -85,7 +89,8 @@ enum {
     GARD_FLAG_BAD_INPUT = 1u << 8,    /* inputs rejected, safe output given */
     GARD_FLAG_REVERSED = 1u << 9,     /* powered/guided path reversed at an end */
     GARD_FLAG_VLP_WAITING = 1u << 10, /* virtual leading point waits for the user */
-    GARD_FLAG_FREE = 1u << 11         /* open space: IEVC passed V unchanged */
+    GARD_FLAG_FREE = 1u << 11,        /* open space: IEVC passed V unchanged */
+    GARD_FLAG_SEARCHING = 1u << 12    /* recovery search goes on next step */
 };
 
 typedef enum { GARD_IEVC_SUBCELL = 0, GARD_IEVC_PAPER = 1 } gard_ievc_variant_t;
@@ -159,5 +164,34 @@ gard_status_t gard_ievc_step(const gard_ievc_params_t *params, const gard_ring_c
                              const gard_map_t *map, const gard_view_t *view,
                              const float p_mm[2], const float v_mm_s[2], float v_out_mm_s[2],
                              uint32_t *flags);
+
+/* Recovery search carried between steps (gard_ievc_step_search); zero it
+ * to start. Belongs to one query point (the handle). */
+typedef struct {
+    int32_t cx, cy;   /* cell of an unfinished search */
+    uint32_t next_r;  /* ring it resumes at (0: none) */
+    uint32_t found_r; /* ring of the last find (0: none) */
+    float dir[2];     /* unit direction to the last find */
+} gard_ievc_search_t;
+
+/* Ring points one recovery step may visit (at least one whole ring: the
+ * largest, r 32, has ~400). ~60 instructions each on a Cortex-M4F. */
+#ifndef GARD_IEVC_RECOVERY_POINTS
+#define GARD_IEVC_RECOVERY_POINTS 256u
+#endif
+
+/*
+ * gard_ievc_step with a bounded recovery: a search that needs more than
+ * GARD_IEVC_RECOVERY_POINTS ring points goes on at the next call for the
+ * same cell and flags SEARCHING; meanwhile the output keeps to the last
+ * find's direction (RECOVERING) or, before a first find, is 0 (BLOCKED).
+ * Once found, the next calls start one ring inside the find.
+ * search == NULL: gard_ievc_step. Same errors.
+ */
+gard_status_t gard_ievc_step_search(const gard_ievc_params_t *params,
+                                    const gard_ring_cache_t *rings, const gard_map_t *map,
+                                    const gard_view_t *view, const float p_mm[2],
+                                    const float v_mm_s[2], float v_out_mm_s[2],
+                                    uint32_t *flags, gard_ievc_search_t *search);
 
 #endif /* GARD_IEVC_H */

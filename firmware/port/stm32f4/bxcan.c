@@ -134,6 +134,18 @@ int32_t gard_port_can_receive(void *ctx, gard_hal_can_frame_t *frame)
     return r;
 }
 
+#ifdef GARD_PORT_QEMU_SMOKE
+/* QEMU has no bxCAN: the smoke test puts a frame where the RX interrupt
+ * would, to measure can_receive's path with a frame. */
+void gard_port_smoke_can_rx(const gard_hal_can_frame_t *frame)
+{
+    const uint32_t saved = gard_port_irq_save();
+    s_can.rx[s_can.rx_head & RX_MASK] = *frame;
+    s_can.rx_head++;
+    gard_port_irq_restore(saved);
+}
+#endif
+
 uint32_t gard_port_can_status(void *ctx)
 {
     const uint32_t esr = CAN_ESR;

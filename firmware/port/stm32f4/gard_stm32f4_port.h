@@ -172,6 +172,8 @@ void gard_port_smoke_after_tick(void *fw);
 void gard_port_smoke_fatal(uint32_t code) __attribute__((noreturn));
 /* The main loop sleeps in WFI only when QEMU's command line says "wfi". */
 int gard_port_smoke_use_wfi(void);
+/* bxcan.c: a received frame into the RX ring, as the interrupt would. */
+void gard_port_smoke_can_rx(const gard_hal_can_frame_t *frame);
 #endif
 
 #endif /* GARD_STM32F4_PORT_H */

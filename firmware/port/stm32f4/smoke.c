@@ -21,6 +21,8 @@
 
 #include "gard_fw.h"
 #include "gard_stm32f4_port.h"
+#include "icount.h"
+#include "semihost.h"
 #include "stm32f405_regs.h"
 
 extern uint32_t _sstack, _estack; /* stm32f405_sections.ld */
@@ -29,28 +31,11 @@ extern uint32_t _sstack, _estack; /* stm32f405_sections.ld */
 #define CIRCLE_POINTS 720u
 #define PROBE_STEPS 1000u
 
-/* --- semihosting ---------------------------------------------------------- */
-
-#define SYS_WRITE0 0x04
-#define SYS_GET_CMDLINE 0x15
-#define SYS_EXIT 0x18
-#define ADP_STOPPED_APPLICATION_EXIT 0x20026
-#define ADP_STOPPED_RUNTIME_ERROR 0x20023
-
-static int semihost(int op, const void *arg)
-{
-    register int r0 __asm__("r0") = op;
-    register const void *r1 __asm__("r1") = arg;
-    __asm__ volatile("bkpt 0xab" : "+r"(r0) : "r"(r1) : "memory");
-    return r0;
-}
+/* --- semihosting (qemu/semihost.h) ---------------------------------------- */
 
 __attribute__((noreturn)) static void smoke_exit(int ok)
 {
-    (void)semihost(SYS_EXIT, (const void *)(uintptr_t)(ok ? ADP_STOPPED_APPLICATION_EXIT
-                                                          : ADP_STOPPED_RUNTIME_ERROR));
-    for (;;) {
-    }
+    semihost_exit(ok);
 }
 
 /* The main loop's sleep. Default: no WFI, so that QEMU's -icount
@@ -63,17 +48,11 @@ int gard_port_smoke_use_wfi(void)
 {
     if (s_wfi < 0) {
         static char cmd[96];
-        struct {
-            // cppcheck-suppress unusedStructMember
-            char *buf; /* read by the host: a semihosting parameter block */
-            int len;
-        } arg = {cmd, (int)sizeof cmd - 1};
+        const int n = semihost_cmdline(cmd, (int)sizeof cmd);
         s_wfi = 0;
-        if (semihost(SYS_GET_CMDLINE, &arg) == 0) {
-            for (int i = 0; i + 2 < arg.len; i++) {
-                if (cmd[i] == 'w' && cmd[i + 1] == 'f' && cmd[i + 2] == 'i') {
-                    s_wfi = 1;
-                }
+        for (int i = 0; i + 2 < n; i++) {
+            if (cmd[i] == 'w' && cmd[i + 1] == 'f' && cmd[i + 2] == 'i') {
+                s_wfi = 1;
             }
         }
     }
@@ -155,7 +134,7 @@ static void flush(void)
 {
     s_line.buf[s_line.n++] = '\n';
     s_line.buf[s_line.n] = '\0';
-    (void)semihost(SYS_WRITE0, s_line.buf);
+    semihost_puts(s_line.buf);
     s_line.n = 0u;
 }
 
@@ -178,6 +157,7 @@ static volatile uint32_t s_bss_word;                /* .bss: zeroed             
 static float s_circle[2u * (CIRCLE_POINTS + 1u)];
 static gard_ctrl_t s_probe;
 static uint32_t s_begin_us;
+static uint32_t s_kicks0; /* watchdog kicks before the ticks (the HAL probe's) */
 
 static void probe_core(gard_port_core_t *core)
 {
@@ -287,6 +267,65 @@ static void probe_core(gard_port_core_t *core)
           "map edit and spring update on the static buffers");
 }
 
+/* --- the port's HAL, instructions per call ------------------------------------- */
+
+/* Each HAL function of the port (hal_stm32f4.c, bxcan.c) on its real code:
+ * QEMU ignores the GPIO and CAN register accesses, which on the device cost
+ * a few bus cycles more. pygard.bench adds these to the firmware's own
+ * instructions per tick (gard_fw_tick_cost.elf) for the whole tick. Only
+ * under -icount (the deterministic run). */
+#define HAL_N 8u
+#define HAL_COST(name, stmt)                                                               \
+    do {                                                                                   \
+        const uint32_t t0_ = icount_now();                                                 \
+        for (uint32_t i_ = 0u; i_ < HAL_N; i_++) {                                         \
+            stmt;                                                                          \
+        }                                                                                  \
+        const uint32_t c_ = icount_since(t0_);                                             \
+        put_s(" " name " ");                                                               \
+        put_u((icount_instr(&ic, c_ > loop ? c_ - loop : 0u) + HAL_N / 2u) / HAL_N);       \
+    } while (0)
+
+static void probe_hal_costs(void)
+{
+    icount_t ic;
+    const gard_hal_t *h = gard_port_hal();
+    gard_hal_can_frame_t fr = {.id = 0x181u, .dlc = 8u, .data = {1, 2, 3, 4, 5, 6, 7, 8}};
+    volatile uint32_t sink = 0u;
+    uint32_t loop, t0;
+    icount_start();
+    if (!icount_calibrate(&ic)) {
+        put_s("hal_cost: SysTick slower than the instructions (no -icount?)");
+        flush();
+        return;
+    }
+    t0 = icount_now();
+    for (uint32_t i = 0u; i < HAL_N; i++) {
+        sink = sink + 1u;
+    }
+    loop = icount_since(t0);
+    put_s("hal_cost");
+    HAL_COST("gpio_write", h->gpio_write(h->ctx, GARD_HAL_PIN_ADC_X_SCLK, 0u));
+    HAL_COST("gpio_read", sink += h->gpio_read(h->ctx, GARD_HAL_PIN_ADC_X_DOUT));
+    HAL_COST("gpio_clock_in",
+             sink += h->gpio_clock_in(h->ctx, GARD_HAL_PIN_ADC_X_SCLK, GARD_HAL_PIN_ADC_X_DOUT, 25u));
+    HAL_COST("now_us", sink += (uint32_t)h->now_us(h->ctx));
+    /* into the TX ring (QEMU's mailboxes never free), emptied by the ticks' bus-off handling */
+    HAL_COST("can_send", sink += (uint32_t)h->can_send(h->ctx, &fr));
+    for (uint32_t i = 0u; i < HAL_N; i++) {
+        gard_port_smoke_can_rx(&fr);
+    }
+    HAL_COST("can_receive", sink += (uint32_t)h->can_receive(h->ctx, &fr));
+    HAL_COST("can_status", sink += h->can_status(h->ctx));
+    HAL_COST("watchdog_kick", h->watchdog_kick(h->ctx));
+    HAL_COST("critical_enter", sink += h->critical_enter(h->ctx));
+    HAL_COST("critical_exit", h->critical_exit(h->ctx, 0u));
+    put_s(" delay_us 0");
+    flush();
+    SYST_CSR = 0u; /* the tick takes SysTick over */
+    (void)sink;
+}
+
 void gard_port_smoke_begin(gard_port_core_t *core, gard_fw_status_t can_init)
 {
     uintptr_t sp;
@@ -306,6 +345,10 @@ void gard_port_smoke_begin(gard_port_core_t *core, gard_fw_status_t can_init)
           "stack in its own region (CCM on the device; QEMU 7.2 has no CCM)");
     check((SCB_CPACR & SCB_CPACR_CP10_CP11_FULL) == SCB_CPACR_CP10_CP11_FULL, "FPU enabled");
     probe_core(core);
+    if (!gard_port_smoke_use_wfi()) {
+        probe_hal_costs();
+    }
+    s_kicks0 = gard_port_watchdog_kicks();
     s_begin_us = gard_port_us32();
 }
 
@@ -343,7 +386,7 @@ static void report(gard_fw_t *fw)
     put_s(" us; tick duration max ");
     put_u(s_ticks.dur_max);
     put_s(" us; watchdog kicks ");
-    put_u(gard_port_watchdog_kicks());
+    put_u(gard_port_watchdog_kicks() - s_kicks0);
     flush();
     put_s("state ");
     put_s(gard_fw_state_name(gard_fw_state(fw)));
@@ -372,7 +415,7 @@ static void report(gard_fw_t *fw)
 
     check(s_ticks.ticks == SMOKE_TICKS && t != NULL && t->tick + 1u == SMOKE_TICKS,
           "SysTick drove gard_fw_tick 100 times");
-    check(gard_port_watchdog_kicks() == SMOKE_TICKS, "watchdog kicked once per tick");
+    check(gard_port_watchdog_kicks() - s_kicks0 == SMOKE_TICKS, "watchdog kicked once per tick");
     if (!gard_port_smoke_use_wfi()) {
         /* a tick waits for a poll in progress (interrupts masked): jitter */
         check(s_ticks.gap_min >= 950u && s_ticks.gap_max <= 1050u &&

@@ -1,39 +1,21 @@
 /*
- * startup.c — bare-metal start-up for running the core's tests on a
- * Cortex-M4F under QEMU: vector table, .data/.bss set-up, FPU on, main(),
- * and newlib syscalls over ARM semihosting (output to the host's stdout,
- * exit status to QEMU's). Test harness only; the firmware has its own.
+ * startup_semihost.c - bare-metal start-up of the programs run on
+ * qemu-system-arm (netduinoplus2.ld, mps2_an386.ld): vector table, .data
+ * and .bss set-up, FPU on, main(), and newlib's syscalls over ARM
+ * semihosting (stdout to the host, exit status to QEMU's). Test programs
+ * only; the device has its own (firmware/port/stm32f4/startup.c).
  */
 #include <errno.h>
 #include <stddef.h>
 #include <stdint.h>
 #include <sys/stat.h>
 
+#include "semihost.h"
+
 extern uint32_t _sidata, _sdata, _edata, _sbss, _ebss, _stack_top, _heap_start, _heap_end;
 int main(void);
 void gard_reset_handler(void);
 void gard_fault_handler(void);
-
-#define SYS_WRITEC 0x03
-#define SYS_EXIT 0x18
-#define ADP_STOPPED_APPLICATION_EXIT 0x20026
-#define ADP_STOPPED_RUNTIME_ERROR 0x20023
-
-static int semihost(int op, const void *arg)
-{
-    register int r0 __asm__("r0") = op;
-    register const void *r1 __asm__("r1") = arg;
-    __asm__ volatile("bkpt 0xab" : "+r"(r0) : "r"(r1) : "memory");
-    return r0;
-}
-
-__attribute__((noreturn)) static void semihost_exit(int ok)
-{
-    semihost(SYS_EXIT, (const void *)(uintptr_t)(ok ? ADP_STOPPED_APPLICATION_EXIT
-                                                    : ADP_STOPPED_RUNTIME_ERROR));
-    for (;;) {
-    }
-}
 
 __attribute__((section(".isr_vector"), used)) static void (*const vectors[16])(void) = {
     (void (*)(void))(uintptr_t)&_stack_top, gard_reset_handler, gard_fault_handler,
@@ -45,7 +27,7 @@ void gard_fault_handler(void)
 {
     static const char msg[] = "FAULT: hard fault on target\n";
     for (const char *p = msg; *p; p++) {
-        semihost(SYS_WRITEC, p);
+        (void)semihost_call(SEMIHOST_SYS_WRITEC, p);
     }
     semihost_exit(0);
 }
@@ -71,7 +53,7 @@ int _write(int fd, const char *buf, int len)
 {
     (void)fd;
     for (int i = 0; i < len; i++) {
-        semihost(SYS_WRITEC, &buf[i]);
+        (void)semihost_call(SEMIHOST_SYS_WRITEC, &buf[i]);
     }
     return len;
 }
