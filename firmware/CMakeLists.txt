@@ -74,7 +74,7 @@ if(CMAKE_CROSSCOMPILING)
                         -T${GARD_QEMU_DIR}/mps2_an386.ld)
     set_target_properties(${name} PROPERTIES SUFFIX ".elf")
   endfunction()
-  gard_fw_qemu_elf(gard_fw_tick_cost tests/tick_cost.c port/stm32f4/memory.c)
+  gard_fw_qemu_elf(gard_fw_tick_cost tests/tick_cost.c port/stm32f4/memory.c port/stm32f4/config.c)
   target_include_directories(gard_fw_tick_cost PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/port/stm32f4)
 endif()
 option(GARD_FW_QEMU_TESTS "Run the firmware tests on qemu-system-arm (cross builds)" OFF)
@@ -103,6 +103,7 @@ if(CMAKE_CROSSCOMPILING)
       ${GARD_STM32F4_DIR}/hal_stm32f4.c
       ${GARD_STM32F4_DIR}/bxcan.c
       ${GARD_STM32F4_DIR}/memory.c
+      ${GARD_STM32F4_DIR}/config.c
       ${GARD_STM32F4_DIR}/main.c)
   # The core's map/spring entry points a host link needs for uploads and
   # edits (not called by the firmware yet): kept so the flash figure

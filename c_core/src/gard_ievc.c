@@ -290,21 +290,30 @@ static float ray_stop_speed(const gard_view_t *view, float fx, float fy, float d
 }
 
 /* Best-aligned permitted point on one ring, any alignment; -1 if none. */
+/* The permitted point of p[i0..i1) best aligned with V, if better than
+ * *best_dot (first one on ties): updates *best / *best_dot. */
+static void scan_range(const gard_ring_point_t *p, uint32_t i0, uint32_t i1,
+                       const gard_view_t *view, int32_t cx, int32_t cy, float vx, float vy,
+                       int32_t *best, float *best_dot)
+{
+    for (uint32_t i = i0; i < i1; i++) {
+        if (!gard_view_permitted(view, cx + p[i].dx, cy + p[i].dy)) {
+            continue;
+        }
+        const float d = align(&p[i], vx, vy);
+        if (d > *best_dot) {
+            *best_dot = d;
+            *best = (int32_t)i;
+        }
+    }
+}
+
 static int32_t scan_ring(const gard_ring_point_t *p, uint32_t n, const gard_view_t *view,
                          int32_t cx, int32_t cy, float vx, float vy)
 {
     int32_t best = -1;
     float best_dot = -INFINITY;
-    for (uint32_t i = 0; i < n; i++) {
-        if (!gard_view_permitted(view, cx + p[i].dx, cy + p[i].dy)) {
-            continue;
-        }
-        const float d = align(&p[i], vx, vy);
-        if (d > best_dot) {
-            best_dot = d;
-            best = (int32_t)i;
-        }
-    }
+    scan_range(p, 0u, n, view, cx, cy, vx, vy, &best, &best_dot);
     return best;
 }
 
@@ -335,46 +344,63 @@ static int none_permitted_near(const gard_view_t *view, int32_t cx, int32_t cy, 
            (uint8_t)(v - view->lo) >= view->span;
 }
 
-/* Recovery: the nearest ring that holds a permitted cell, smallest first.
- * With a search state, at most GARD_IEVC_RECOVERY_POINTS ring points per
- * call (at least one ring): a search that runs out resumes at the next
- * call for the same cell, and a find makes the next call start one ring
- * inside it (the handle closes in at a fraction of a cell per step). Returns the ring index of the
- * find with *k its point, 0 when searching on, -1 when nothing is
- * permitted within r_max. */
+/* Recovery: the nearest ring that holds a permitted cell, smallest first,
+ * and on it the point best aligned with V. With a search state, at most
+ * GARD_IEVC_RECOVERY_POINTS ring points per call: a search that runs out
+ * (inside a ring or between rings) resumes at the next call for the same
+ * cell, and a find makes the next search start one ring inside it (the
+ * handle closes in at a fraction of a cell per step). Returns the ring of
+ * the find with *k its index in rings->points, 0 when searching on, -1 when
+ * nothing is permitted within r_max. */
 static int32_t recover(const gard_ring_cache_t *rings, const gard_view_t *view, int32_t cx,
-                       int32_t cy, float vx, float vy, gard_ievc_search_t *search, int32_t *k)
+                       int32_t cy, float vx, float vy, gard_ievc_search_t *search, uint32_t *k)
 {
     uint32_t r0 = rings->r_min;
-    uint32_t spent = 0;
+    uint32_t i0 = 0u;
+    int32_t best = -1;
+    float best_dot = -INFINITY;
+    uint32_t budget = search != NULL ? GARD_IEVC_RECOVERY_POINTS : UINT32_MAX;
     if (search != NULL) {
         if (search->next_r != 0u && search->cx == cx && search->cy == cy) {
             r0 = search->next_r;
+            i0 = search->next_i;
+            best = search->best;
+            best_dot = search->best_dot;
         } else if (search->found_r != 0u) {
             r0 = search->found_r > rings->r_min ? search->found_r - 1u : rings->r_min;
         }
         search->next_r = 0u;
     }
-    if (r0 == rings->r_min && none_permitted_near(view, cx, cy, (int32_t)rings->r_max)) {
+    if (r0 == rings->r_min && i0 == 0u &&
+        none_permitted_near(view, cx, cy, (int32_t)rings->r_max)) {
         r0 = rings->r_max + 1u;
     }
     for (uint32_t rr = r0; rr <= rings->r_max; rr++) {
         const uint32_t s0 = rings->start[rr - rings->r_min];
         const uint32_t rn = rings->start[rr - rings->r_min + 1u] - s0;
-        if (search != NULL && spent != 0u && spent + rn > GARD_IEVC_RECOVERY_POINTS) {
+        const uint32_t i1 = rn - i0 > budget ? i0 + budget : rn;
+        budget -= i1 - i0;
+        scan_range(rings->points + s0, i0, i1, view, cx, cy, vx, vy, &best, &best_dot);
+        if (search != NULL && (i1 < rn || (best < 0 && budget == 0u && rr < rings->r_max))) {
+            /* out of points: this ring's rest (or the next ring) next call */
             search->cx = cx;
             search->cy = cy;
-            search->next_r = rr;
+            search->next_r = i1 < rn ? rr : rr + 1u;
+            search->next_i = i1 < rn ? i1 : 0u;
+            search->best = i1 < rn ? best : -1;
+            search->best_dot = i1 < rn ? best_dot : -INFINITY;
             return 0;
         }
-        spent += rn;
-        *k = scan_ring(rings->points + s0, rn, view, cx, cy, vx, vy);
-        if (*k >= 0) {
+        if (best >= 0) {
             if (search != NULL) {
                 search->found_r = rr;
             }
+            *k = s0 + (uint32_t)best;
             return (int32_t)rr;
         }
+        i0 = 0u; /* the next ring from its first point */
+        best = -1;
+        best_dot = -INFINITY;
     }
     if (search != NULL) {
         search->found_r = 0u;
@@ -501,12 +527,10 @@ gard_status_t gard_ievc_step_search(const gard_ievc_params_t *params,
         *flags |= f | GARD_FLAG_BLOCKED;
         return GARD_OK;
     }
-    int32_t k = -1;
+    uint32_t k = 0u;
     const int32_t rr = recover(rings, view, cx, cy, vx, vy, search, &k);
     if (rr > 0) {
-        aim(GARD_IEVC_SUBCELL,
-            &rings->points[rings->start[(uint32_t)rr - rings->r_min] + (uint32_t)k], cx, cy, fx,
-            fy, &dx, &dy);
+        aim(GARD_IEVC_SUBCELL, &rings->points[k], cx, cy, fx, fy, &dx, &dy);
         if (search != NULL) {
             search->dir[0] = dx;
             search->dir[1] = dy;

@@ -96,6 +96,12 @@ typedef struct gard_fw_ads1232_config {
     uint32_t startup_timeout_us; /* 0 = 12 conversion periods               */
     uint32_t cal_timeout_us;     /* 0 = 20 conversion periods               */
     uint32_t data_timeout_us;    /* 0 = 4 conversion periods                */
+    uint8_t words_per_poll;      /* most words clocked out per poll, 0 = all (0).
+                                    The three convert together; 1 spreads them
+                                    over three ticks (a word stays until the
+                                    next conversion, 12.5 ms at 80 SPS): on the
+                                    MCU a word is ~1600 instructions of SCLK
+                                    timing, so a tick reads one (docs/firmware.md) */
     gard_fw_ads1232_channel_config_t channel[GARD_FW_ADS1232_CHANNELS];
 } gard_fw_ads1232_config_t;
 
@@ -130,6 +136,7 @@ typedef struct gard_fw_ads1232 {
     uint32_t cal_timeout_us;
     uint32_t data_timeout_us;
     bool powered;                /* PDWN is high                            */
+    uint8_t next_ch;             /* first channel the next poll reads (round robin) */
     gard_fw_ads1232_channel_t ch[GARD_FW_ADS1232_CHANNELS];
 } gard_fw_ads1232_t;
 

@@ -309,11 +309,15 @@ static void finish_tare(gard_fw_ads1232_t *adc, gard_fw_ads1232_channel_t *c, in
 int32_t gard_fw_ads1232_poll(gard_fw_ads1232_t *adc, uint64_t now_us)
 {
     int32_t fresh = 0;
-    uint8_t i;
+    uint8_t k;
+    uint8_t words = adc != NULL && adc->cfg.words_per_poll != 0u ? adc->cfg.words_per_poll
+                                                                 : GARD_FW_ADS1232_CHANNELS;
     if (adc == NULL) {
         return GARD_FW_EINVAL;
     }
-    for (i = 0u; i < GARD_FW_ADS1232_CHANNELS; i++) {
+    const uint8_t first = adc->next_ch;
+    for (k = 0u; k < GARD_FW_ADS1232_CHANNELS; k++) {
+        const uint8_t i = (uint8_t)((first + k) % GARD_FW_ADS1232_CHANNELS);
         gard_fw_ads1232_channel_t *c = &adc->ch[i];
         uint32_t waited;
         int32_t code;
@@ -345,6 +349,11 @@ int32_t gard_fw_ads1232_poll(gard_fw_ads1232_t *adc, uint64_t now_us)
             }
             continue;
         }
+        if (words == 0u) {
+            continue; /* ready: read by a next poll, before its next conversion */
+        }
+        words--;
+        adc->next_ch = (uint8_t)((i + 1u) % GARD_FW_ADS1232_CHANNELS);
         if (c->phase == GARD_FW_ADS1232_SETTLING && c->calibrate_next) {
             /* 24 bits (discarded, taken before calibration) + 25th + 26th */
             if (!read_word(adc, i, 2u, &code)) {

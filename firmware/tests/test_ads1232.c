@@ -185,6 +185,47 @@ static void test_one_read_per_conversion(void)
     CHECK_EQ(f.ads[0].reads, reads);
 }
 
+/* words_per_poll = 1 (the MCU's): the three simultaneous conversions are
+ * read in three polls, none lost, none delayed past the next tick pair. */
+static void test_one_word_per_poll(void)
+{
+    fake_hal_t f;
+    gard_fw_ads1232_t adc;
+    gard_fw_ads1232_config_t c;
+    uint32_t seq[3];
+    int i, k, fresh = 0, most = 0;
+    memset(&c, 0, sizeof(c));
+    gard_fw_ads1232_config_default(&c);
+    c.words_per_poll = 1u;
+    setup(&adc, &f, &c);
+    gard_fw_ads1232_start(&adc, f.now);
+    CHECK(until_ready(&adc, &f, 2000) > 0);
+    for (k = 0; k < 3; k++) {
+        seq[k] = adc.ch[k].seq;
+    }
+    for (i = 0; i < 1000; i++) {
+        int n;
+        fake_advance(&f, 1000u);
+        n = gard_fw_ads1232_poll(&adc, f.now);
+        most = n > most ? n : most;
+        fresh += n;
+        for (k = 0; k < 3; k++) {
+            /* no channel waits more than 3 ms for its word */
+            gard_fw_force_sample_t fs;
+            CHECK_EQ(gard_fw_ads1232_sample(&adc, (uint8_t)k, f.now, GARD_FW_FORCE_HOLD, &fs),
+                     GARD_FW_OK);
+            CHECK(fs.valid);
+            CHECK(fs.age_us <= 12500u + 3000u);
+        }
+    }
+    CHECK_EQ(most, 1);
+    CHECK_EQ(fresh, 240);
+    for (k = 0; k < 3; k++) {
+        CHECK_EQ(adc.ch[k].seq - seq[k], 80);
+        CHECK_EQ(adc.ch[k].error, GARD_FW_ADS1232_ERR_NONE);
+    }
+}
+
 static void test_sclk_delay_and_critical_section(void)
 {
     fake_hal_t f;
@@ -420,6 +461,7 @@ int main(void)
     RUN(test_startup_calibration_tare);
     RUN(test_bits_and_saturation);
     RUN(test_one_read_per_conversion);
+    RUN(test_one_word_per_poll);
     RUN(test_sclk_delay_and_critical_section);
     RUN(test_startup_timeout);
     RUN(test_calibration_timeout);

@@ -4,7 +4,7 @@
  * scripts/target_smoke.sh), in every state and mode the device runs in.
  *
  * The device is the port's: the STM32F405 buffers and configuration
- * (port/stm32f4/memory.c; cfg.spring_staged as in main.c) with the typical
+ * (port/stm32f4/memory.c, config.c: staged map work, one ADC word a tick) with the typical
  * map, a 100 mm-radius circle with a 0.5 mm band. The outside world is the
  * C fake HAL (two CiA 402 drives, three ADS1232) with a patient who pushes
  * the handle outward into the spring zone and round the circle.
@@ -396,8 +396,7 @@ int main(void)
 
     /* the device as main.c builds it */
     expect(gard_port_memory_init(&core) == GARD_FW_OK, "port memory");
-    (void)gard_fw_config_default(&cfg);
-    cfg.spring_staged = 1u;
+    expect(gard_port_fw_config(&cfg) == GARD_FW_OK, "the port's configuration");
     expect(gard_fw_init(&FW, &H, &cfg) == GARD_FW_OK &&
                gard_fw_attach_core(&FW, &core->ctrl, &core->map, &core->field, core->scratch,
                                    core->scratch_bytes) == GARD_FW_OK &&

@@ -170,14 +170,18 @@ gard_status_t gard_ievc_step(const gard_ievc_params_t *params, const gard_ring_c
 typedef struct {
     int32_t cx, cy;   /* cell of an unfinished search */
     uint32_t next_r;  /* ring it resumes at (0: none) */
+    uint32_t next_i;  /* ... and the point in that ring */
+    int32_t best;     /* best point so far on that ring (-1: none) */
+    float best_dot;
     uint32_t found_r; /* ring of the last find (0: none) */
     float dir[2];     /* unit direction to the last find */
 } gard_ievc_search_t;
 
-/* Ring points one recovery step may visit (at least one whole ring: the
- * largest, r 32, has ~400). ~60 instructions each on a Cortex-M4F. */
+/* Ring points one recovery step may visit: ~60 Cortex-M4F instructions
+ * each, so 64 keep a recovering step near a normal one (docs/performance.md,
+ * "Cortex-M4F"); all 6568 points of r 2..32 take 103 steps. */
 #ifndef GARD_IEVC_RECOVERY_POINTS
-#define GARD_IEVC_RECOVERY_POINTS 256u
+#define GARD_IEVC_RECOVERY_POINTS 64u
 #endif
 
 /*

@@ -17,6 +17,7 @@
 #include <stdint.h>
 
 #include "gard/gard_ctrl.h"
+#include "gard_fw.h"
 #include "gard_fw_status.h"
 #include "gard_hal.h"
 
@@ -117,6 +118,11 @@ typedef struct gard_port_can_stats {
     uint32_t tx_errors; /* mailbox transmit errors (TERRx)                  */
 } gard_port_can_stats_t;
 void gard_port_can_stats(gard_port_can_stats_t *out);
+
+/* --- firmware configuration (config.c) ----------------------------------- */
+/* gard_fw_config_default with the device's settings (staged map work, one
+ * ADS1232 word per tick). */
+gard_fw_status_t gard_port_fw_config(gard_fw_config_t *cfg);
 
 /* --- control-core memory (memory.c) -------------------------------------- */
 /* The static buffers of the c_core controller for a 0.25 mm map of the

@@ -65,10 +65,7 @@ int main(void)
     if (gard_port_memory_init(&core) != GARD_FW_OK) {
         gard_port_fatal(GARD_PORT_FATAL_MEMORY);
     }
-    (void)gard_fw_config_default(&cfg);
-    /* Map edits and commits only queue their spring-field work; the main
-     * loop does it below with interrupts enabled (docs/firmware.md). */
-    cfg.spring_staged = 1u;
+    (void)gard_port_fw_config(&cfg);
     if (gard_fw_init(&s_fw, gard_port_hal(), &cfg) != GARD_FW_OK ||
         gard_fw_attach_core(&s_fw, &core->ctrl, &core->map, &core->field, core->scratch,
                             core->scratch_bytes) != GARD_FW_OK ||
