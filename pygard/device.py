@@ -369,12 +369,38 @@ class GardDevice:
                 "res_mm": self.read(0x2300, 3, "f"), "crc": self.read(0x2300, 6, "I"),
                 "generation": self.read(0x2300, 7, "I")}
 
-    def _edit(self, shape: int, permitted: bool, p) -> None:
+    EDIT_DONE, EDIT_PENDING, EDIT_NO_MEMORY = 0, 1, 2  # 0x2320:8
+
+    def edit_status(self) -> int:
+        """0x2320:8: 0 applied (or none), 1 queued (an MCU paints edits in its
+        main loop), 2 refused for lack of tile memory (map unchanged)."""
+        return self.read(0x2320, 8, "B")
+
+    def wait_edit(self, timeout_s: float = 2.0) -> None:
+        """Block until the last edit is in the map; GardDeviceError if the
+        device refused it (no room) or did not finish within timeout_s."""
+        t_end = time.monotonic() + timeout_s
+        while True:
+            st = self.edit_status()
+            if st == self.EDIT_DONE:
+                return
+            if st == self.EDIT_NO_MEMORY:
+                raise GardDeviceError("map edit refused: the device's tile pool cannot hold it "
+                                      "(map unchanged)")
+            if time.monotonic() > t_end:
+                raise GardDeviceError(f"map edit still queued after {timeout_s} s")
+            time.sleep(0.002)
+
+    def _edit(self, shape: int, permitted: bool, p, wait: bool = True) -> None:
+        # A device that queues edits (the MCU) takes one at a time.
+        self.wait_edit()
         self.write(0x2320, 1, "B", shape)
         self.write(0x2320, 2, "B", int(bool(permitted)))
         for i, v in enumerate(p):
             self.write(0x2320, 3 + i, "f", v)
         self.write(0x2320, 7, "B", 1)
+        if wait:
+            self.wait_edit()
 
     def edit_disc(self, cx_mm, cy_mm, radius_mm, permitted: bool = True) -> None:
         self._edit(1, permitted, (cx_mm, cy_mm, radius_mm, 0.0))
@@ -384,6 +410,7 @@ class GardDevice:
 
     def edit_polyline(self, points_mm, width_mm: float, permitted: bool = True) -> None:
         pts = np.asarray(points_mm, dtype="<f4").reshape(-1, 2)
+        self.wait_edit()  # 0x2321 is the queued edit's until it is painted
         self._sdo(self.node.sdo.download, 0x2321, 0, pts.tobytes(), len(pts) * 8 > 4)
         self._edit(3, permitted, (0.0, 0.0, width_mm, 0.0))
 
@@ -449,7 +476,7 @@ class EmulatedBench:
     rig + firmware (pygard.hil) + a python-can bridge + a background clock."""
 
     def __init__(self, controller, channel: str = "gard", factor: float = 5.0, seed: int = 1, patient=None,
-                 all_frames: bool = False):
+                 all_frames: bool = False, mcu: bool = False):
         from emulator.rig import Rig, RigConfig
 
         from .hil import EmulatedDevice
@@ -461,7 +488,10 @@ class EmulatedBench:
                TPDO5_COB, 0x580 + NODE_ID, 0x700 + NODE_ID}
         self.rig = Rig(RigConfig(seed=seed), patient=patient, python_can_channel=channel,
                        python_can_filter=None if all_frames else ids.__contains__)
-        self.device = EmulatedDevice(self.rig, controller)
+        # mcu=True: the firmware configured as the STM32F405 port (queued map
+        # edits, one ADC word per tick), else the host port's defaults.
+        self.device = EmulatedDevice(self.rig, controller,
+                                     config=EmulatedDevice.MCU_CONFIG if mcu else None)
         self.channel = channel
         self.rig.start_realtime(factor)
 

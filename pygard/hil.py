@@ -117,6 +117,10 @@ class Telemetry:
 class EmulatedDevice:
     """The firmware running against an emulated rig, ticked by its clock."""
 
+    # The STM32F405 port's settings (firmware/port/stm32f4/config.c): map edits
+    # and commits queued for the main loop, one ADS1232 word per tick.
+    MCU_CONFIG = {"spring_staged": 1, "adc.words_per_poll": 1}
+
     def __init__(self, rig, controller: Optional[Controller] = None, config: Optional[dict] = None):
         self.rig = rig
         self._pin_write, self._pin_read = rig.pin_table()
@@ -156,6 +160,11 @@ class EmulatedDevice:
     def _tick(self):
         self.port.now_us = self.rig.clock._now
         lib.gard_fw_tick(self.fw)
+        if self.cfg.spring_staged:
+            # The MCU's main loop between ticks: queued map work, one piece
+            # (an edit's paint or a field tile) per tick here; on the
+            # Cortex-M4F a tile takes 2-4 ms (docs/performance.md).
+            lib.gard_fw_background_step(self.fw, 1)
         if self.port.kicks != self._kicks:
             self._kicks = self.port.kicks
             self.rig.watchdog_kick()

@@ -9,7 +9,7 @@ import pytest
 
 from pygard import experiments as E
 from pygard import metrics
-from pygard.core import ControlParams, Controller, MotionRestrictionMap
+from pygard.core import ControlParams, Controller, MotionRestrictionMap, SpringForceMap
 from pygard.device import EDS, EmulatedBench, GardDevice, GardDeviceError, encode_map
 
 W, H, RES = 2600, 2200, 0.25
@@ -172,3 +172,38 @@ def test_command_line_talks_to_the_device(dev, tmp_path, capsys):
     assert rec["rows"] > 0 and np.load(tmp_path / "t.npz")["pos_mm"].shape[1] == 2
     assert main(["device", "run", "--interface", "virtual", "--channel", "gard-test"]) == 2  # no mode
     assert "run needs a mode" in capsys.readouterr().err
+
+
+def test_mcu_configured_device_queues_edits_and_the_client_waits():
+    """The firmware as the STM32F405 port runs it (queued map work, one ADC
+    word per tick): a commit rebuilds the spring field in the main loop, a
+    run-time edit is painted there (0x2320:8 tells when), and the client's
+    edit calls return once the edit is in the map."""
+    s = E.shape("circle")
+    mrm = MotionRestrictionMap(W, H, RES)
+    # the port's field: 12 mm zone at 1 mm cells (shift 2)
+    ctrl = Controller(mrm, ControlParams(path_speed_mm_s=40), spring=SpringForceMap(mrm, 12.0, shift=2))
+    with EmulatedBench(ctrl, channel="gard-mcu", factor=5.0, mcu=True) as bench:
+        assert bench.device.cfg.spring_staged == 1 and bench.device.cfg.adc.words_per_poll == 1
+        with GardDevice.connect("virtual", "gard-mcu") as d:
+            d.start()
+            d.wait_state("homing", "ready", timeout_s=20)
+            if not d.homed:
+                d.home()
+            d.wait_state("ready", timeout_s=30)
+            d.upload_map(workspace_map(s.mrm))
+            d.move_to(*s.start, speed_mm_s=100)
+            d.run("aan_soft")  # accepted once the staged rebuild made the field valid
+            tel = d.record(0.5)
+            assert d.state == "running" and set(tel.state.tolist()) == {5}
+            gen = d.map_info()["generation"]
+            d.edit_rect(200.0, 250.0, 250.0, 300.0, permitted=False)  # the arc at x = 225
+            assert d.edit_status() == d.EDIT_DONE
+            assert d.map_info()["generation"] == gen + 1
+            d.edit_disc(225.0, 275.0, 4.0, permitted=True)  # the next edit waits its turn
+            assert d.map_info()["generation"] == gen + 2
+            assert d.state == "running" and d.faults == []
+            # the force channels deliver at the full rate, one word per tick
+            tel = d.record(0.5)
+            assert np.isfinite(tel.force_n).all()
+            d.halt()

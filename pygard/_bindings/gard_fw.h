@@ -28,11 +28,14 @@ typedef struct gard_fw_safety_config {
     uint32_t max_tick_duration_us; ...;
 } gard_fw_safety_config_t;
 
+typedef struct gard_fw_ads1232_config { uint8_t words_per_poll; ...; } gard_fw_ads1232_config_t;
+
 typedef struct gard_fw_config {
-    uint32_t tick_period_us; gard_fw_safety_config_t safety; uint32_t limit_debounce_us;
+    uint32_t tick_period_us; gard_fw_safety_config_t safety; gard_fw_ads1232_config_t adc;
+    uint32_t limit_debounce_us;
     uint32_t relay_settle_us; uint32_t enable_timeout_us; uint32_t reset_timeout_us;
     uint32_t jog_timeout_us; float jog_limit_mm_s; bool auto_home; uint8_t rx_budget;
-    uint32_t drive_lag_us; ...;
+    uint32_t drive_lag_us; uint16_t spring_staged; ...;
 } gard_fw_config_t;
 
 typedef struct gard_fw_telemetry {
@@ -56,6 +59,7 @@ gard_fw_status_t gard_fw_attach_core(gard_fw_t *fw, gard_ctrl_t *ctrl, gard_map_
 gard_fw_status_t gard_fw_set_upload_buffer(gard_fw_t *fw, void *buf, size_t bytes);
 gard_fw_status_t gard_fw_run_mode(gard_fw_t *fw, uint32_t mode);
 gard_fw_status_t gard_fw_move_to(gard_fw_t *fw, float x_mm, float y_mm, float speed_mm_s);
+int32_t gard_fw_background_step(gard_fw_t *fw, uint32_t max_tiles);
 gard_fw_status_t gard_fw_halt(gard_fw_t *fw);
 gard_fw_status_t gard_fw_tare(gard_fw_t *fw);
 gard_fw_status_t gard_fw_estop(gard_fw_t *fw);
