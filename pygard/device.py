@@ -352,6 +352,7 @@ class GardDevice:
         """Upload and commit a map; returns the transfer time in seconds. The
         device keeps its old map on any error (bad CRC, malformed, too big)."""
         data = encode_map(mrm) if data is None else data
+        self.wait_commit(raise_refused=False)  # an MCU takes one commit at a time
         self.write(0x2310, 1, "H", mrm.width)
         self.write(0x2310, 2, "H", mrm.height)
         self.write(0x2310, 3, "f", mrm.res_mm)
@@ -362,7 +363,26 @@ class GardDevice:
         dt = time.monotonic() - t0
         self.write(0x2310, 6, "I", zlib.crc32(data) if crc is None else crc)
         self.write(0x2310, 7, "B", 1)
+        self.wait_commit()
         return dt
+
+    def wait_commit(self, timeout_s: float = 10.0, raise_refused: bool = True) -> None:
+        """Block while an upload commit is queued (0x2310:10 = 1: an MCU decodes
+        the map in its main loop); GardDeviceError with the abort code the
+        commit ended in (bad CRC 0x05040004, malformed 0x08000020, too big
+        0x05040005), the old map then kept. The host port commits inside the
+        request, so this returns at once there."""
+        t_end = time.monotonic() + timeout_s
+        while True:
+            st = self.read(0x2310, 10, "I")
+            if st != 1:
+                break
+            if time.monotonic() > t_end:
+                raise GardDeviceError(f"map commit still queued after {timeout_s} s")
+            time.sleep(0.005)
+        if st != 0 and raise_refused:
+            raise GardDeviceError(f"device refused the map commit: {ABORTS.get(st, 'abort')} (0x{st:08X})",
+                                  abort_code=st)
 
     def map_info(self) -> dict:
         return {"width": self.read(0x2300, 1, "H"), "height": self.read(0x2300, 2, "H"),

@@ -301,6 +301,9 @@ def worst(root: str, frames: dict[str, int], edges, recursion: list[list[str]]):
     return go(root, [])
 
 
+STACK_GUARD_BYTES = 1024
+
+
 def stack_report(elf: str, objdump: str, su_dirs: list[str], reserved: int) -> dict:
     su, dynamic = read_su(su_dirs)
     funcs, insns, words = disassemble(elf, objdump, data_symbols(elf, objdump))
@@ -382,7 +385,8 @@ def main(argv: list[str]) -> int:
                                   os.path.join(build, "c_core", "CMakeFiles", "gard_core.dir")]
         secs = sections(args.elf, args.size_tool, args.objdump)
         mem = memory(secs)
-        stack = stack_report(args.elf, args.objdump, su_dirs, mem["ccm_bytes"])
+        # the lowest 1 KB is the MPU's guard (GARD_PORT_STACK_GUARD_BYTES, startup.c)
+        stack = stack_report(args.elf, args.objdump, su_dirs, mem["ccm_bytes"] - STACK_GUARD_BYTES)
     except ReportError as e:
         print(f"target_size.py: {e}", file=sys.stderr)
         return 2

@@ -6,6 +6,7 @@
 #      virtual time independent of the host), polling main loop: strict
 #      tick-timing checks;
 #   2. real time, the device's WFI main loop: the sleep/wake path;
+#   3. a deliberate stack overflow: the MPU guard and the fault handlers;
 # then the firmware's instructions per tick in every state and mode
 # (gard_fw_tick_cost.elf on -M mps2-an386, -icount shift=6: firmware/tests/
 # tick_cost.c), and the size budget.
@@ -29,6 +30,8 @@ echo "== QEMU netduinoplus2, -icount shift=3 (8 ns per instruction), polling mai
 smoke -icount shift=3,sleep=off 2>&1 | tee "$build/target-smoke.txt"
 echo "== QEMU netduinoplus2, real time, WFI main loop"
 smoke -append wfi 2>&1 | tee -a "$build/target-smoke.txt"
+echo "== QEMU netduinoplus2, stack overflow on purpose: the MPU guard"
+smoke -append stackguard 2>&1 | tee "$build/target-stackguard.txt" | tail -n 3
 
 echo "== instructions per tick: the port's buffers, fake drives and ADCs (QEMU mps2-an386, -icount shift=6)"
 timeout 300 qemu-system-arm -M mps2-an386 -nographic -monitor none -serial none \

@@ -191,7 +191,12 @@ def test_mcu_configured_device_queues_edits_and_the_client_waits():
             if not d.homed:
                 d.home()
             d.wait_state("ready", timeout_s=30)
+            before = d.map_info()
+            with pytest.raises(GardDeviceError) as e:  # found by the main loop, reported alike
+                d.upload_map(workspace_map(s.mrm), crc=0x12345678)
+            assert e.value.abort_code == 0x05040004 and d.map_info() == before
             d.upload_map(workspace_map(s.mrm))
+            assert d.read(0x2310, 10, "I") == 0 and d.map_info()["generation"] == before["generation"] + 1
             d.move_to(*s.start, speed_mm_s=100)
             d.run("aan_soft")  # accepted once the staged rebuild made the field valid
             tel = d.record(0.5)

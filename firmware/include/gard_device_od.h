@@ -40,6 +40,8 @@ extern "C" {
 #define GARD_FW_EDIT_DONE 0u    /* applied (or none yet) */
 #define GARD_FW_EDIT_PENDING 1u /* queued; the main loop paints it within ms */
 #define GARD_FW_EDIT_NO_MEMORY 2u /* refused: the tile pool cannot hold it, map unchanged */
+/* 0x2310:10, the last upload commit: 0 done, 1 queued, else its SDO abort code */
+#define GARD_FW_COMMIT_PENDING 1u
 
 typedef struct gard_fw_link {
     uint8_t node;
@@ -74,6 +76,8 @@ typedef struct gard_fw_link {
     float up_res, up_origin[2];
     uint32_t up_crc;
     uint32_t map_crc, map_gen;
+    uint32_t commit_status; /* 0x2310:10: 0 done (or none), GARD_FW_COMMIT_PENDING, else the abort code */
+    bool commit_pending;    /* cfg.spring_staged: queued for the main loop */
     /* map edit */
     uint8_t edit_shape, edit_value;
     uint8_t edit_status;   /* 0x2320:8: GARD_FW_EDIT_* */

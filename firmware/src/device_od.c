@@ -459,7 +459,7 @@ static uint32_t read_value(const gard_fw_t *fw, uint16_t index, uint8_t sub, uin
     }
     case 0x2310u:
         switch (sub) {
-        case 0u: v[0] = 9u; break;
+        case 0u: v[0] = 10u; break;
         case 1u: gard_co_put_u16(v, l->up_w); break;
         case 2u: gard_co_put_u16(v, l->up_h); break;
         case 3u: put_f(v, l->up_res); break;
@@ -467,6 +467,7 @@ static uint32_t read_value(const gard_fw_t *fw, uint16_t index, uint8_t sub, uin
         case 5u: put_f(v, l->up_origin[1]); break;
         case 6u: gard_co_put_u32(v, l->up_crc); break;
         case 8u: gard_co_put_u32(v, l->upload_len); break;
+        case 10u: gard_co_put_u32(v, l->commit_status); break;
         default: gard_co_put_u32(v, l->upload_cap); break;
         }
         return A_OK;
@@ -784,18 +785,16 @@ static uint32_t move_go(gard_fw_t *fw)
     return (st == GARD_FW_ERANGE) ? GARD_SDO_ABORT_VALUE : status_abort(st);
 }
 
-static uint32_t map_commit(gard_fw_t *fw)
+/* The upload's geometry against the buffers: cheap, so a staged commit is
+ * refused at once when it could never fit. */
+static uint32_t map_commit_check(const gard_fw_t *fw)
 {
-    gard_fw_link_t *l = &fw->link;
-    gard_map_t *m = l->map;
-    gard_spring_field_t *f = l->field;
-    uint32_t mixed = 0u;
-    gard_fw_status_t st;
-    if (!configuration_state(fw) || m == NULL) {
+    const gard_fw_link_t *l = &fw->link;
+    const gard_spring_field_t *f = l->field;
+    if (!configuration_state(fw) || l->map == NULL) {
         return GARD_SDO_ABORT_STATE;
     }
-    if (l->upload_len == 0u || l->upload_open ||
-        gard_crc32(0u, l->upload, l->upload_len) != l->up_crc) {
+    if (l->upload_len == 0u || l->upload_open) {
         return GARD_SDO_ABORT_CRC;
     }
     if (l->up_w == 0u || l->up_h == 0u || l->up_w > GARD_GRID_MAX_SIDE ||
@@ -816,6 +815,22 @@ static uint32_t map_commit(gard_fw_t *fw)
         if (f->zone_mm / fres > 250.0f) {
             return GARD_SDO_ABORT_VALUE;
         }
+    }
+    return A_OK;
+}
+
+/* CRC, stream check, then the new map replaces the old one and the spring
+ * field is rebuilt (queued when staged). ~8 M Cortex-M4F instructions for
+ * the 5.6 KB circle: never inside an MCU tick. */
+static uint32_t map_commit_apply(gard_fw_t *fw)
+{
+    gard_fw_link_t *l = &fw->link;
+    gard_map_t *m = l->map;
+    gard_spring_field_t *f = l->field;
+    uint32_t mixed = 0u;
+    gard_fw_status_t st;
+    if (gard_crc32(0u, l->upload, l->upload_len) != l->up_crc) {
+        return GARD_SDO_ABORT_CRC;
     }
     st = gard_map_codec_check(l->upload, l->upload_len, l->up_w, l->up_h, &mixed);
     if (st == GARD_FW_ENOMEM) {
@@ -844,6 +859,32 @@ static uint32_t map_commit(gard_fw_t *fw)
         return rebuild_field(fw, f->zone_mm, f->method);
     }
     return A_OK;
+}
+
+/* 0x2310:7. With cfg.spring_staged (the MCU) the commit is checked for its
+ * geometry and queued; gard_fw_background_step runs it and 0x2310:10 holds
+ * its outcome (the abort code the request would have answered, 0 = done,
+ * 1 = queued). Meanwhile the upload objects, edits and modes answer
+ * "device state". */
+static uint32_t map_commit(gard_fw_t *fw)
+{
+    gard_fw_link_t *l = &fw->link;
+    uint32_t c;
+    if (fw->cfg.spring_staged == 0u && configuration_state(fw) && l->map != NULL &&
+        l->upload_len != 0u && !l->upload_open &&
+        gard_crc32(0u, l->upload, l->upload_len) != l->up_crc) {
+        return GARD_SDO_ABORT_CRC; /* the CRC first, as before staging existed */
+    }
+    c = map_commit_check(fw);
+    if (c != A_OK) {
+        return c;
+    }
+    if (fw->cfg.spring_staged != 0u) {
+        l->commit_status = GARD_FW_COMMIT_PENDING;
+        l->commit_pending = true;
+        return A_OK;
+    }
+    return map_commit_apply(fw);
 }
 
 /* The edit's parameters, checked before anything is painted or queued. */
@@ -945,6 +986,9 @@ static uint32_t write_domain(gard_fw_t *fw, uint16_t index, uint32_t offset, con
 {
     gard_fw_link_t *l = &fw->link;
     if (index == 0x2311u) {
+        if (l->commit_pending) {
+            return GARD_SDO_ABORT_STATE; /* the queued commit reads the buffer */
+        }
         if (data == NULL && !last) { /* open */
             if (l->upload == NULL || total > l->upload_cap) {
                 l->upload_len = 0u;
@@ -1098,6 +1142,9 @@ uint32_t gard_fw_od_write(void *ctx, uint16_t index, uint8_t sub, uint32_t offse
     case 0x2200u:
         return write_limit(fw, sub, f);
     case 0x2310u:
+        if (l->commit_pending) {
+            return GARD_SDO_ABORT_STATE; /* the queued commit still reads them */
+        }
         switch (sub) {
         case 1u:
         case 2u: {
@@ -1130,7 +1177,7 @@ uint32_t gard_fw_od_write(void *ctx, uint16_t index, uint8_t sub, uint32_t offse
             return (data[0] == 1u) ? map_commit(fw) : GARD_SDO_ABORT_VALUE;
         }
     case 0x2320u:
-        if (l->edit_pending) {
+        if (l->edit_pending || l->commit_pending) {
             return GARD_SDO_ABORT_STATE; /* the queued edit still reads them */
         }
         if (sub == 1u) {
@@ -1275,6 +1322,13 @@ int32_t gard_fw_background_step(gard_fw_t *fw, uint32_t max_tiles)
     gard_fw_link_t *l = &fw->link;
     if (l->map == NULL) {
         return 0;
+    }
+    if (l->commit_pending) {
+        /* A queued upload commit (~8 M instructions for the circle). Modes
+         * are refused meanwhile, so no tick reads the map. */
+        l->commit_status = map_commit_apply(fw);
+        l->commit_pending = false;
+        return 1 + (l->spring_pending_rebuild || l->spring_job.active ? 1 : 0);
     }
     if (l->edit_pending) {
         /* A queued map edit, unmasked: the tick reads the map meanwhile.

@@ -151,6 +151,7 @@ static const gard_od_entry_t gard_od_table[] = {
     {0x2310u, 7u, GARD_OD_U8, GARD_OD_WO}, /* Commit */
     {0x2310u, 8u, GARD_OD_U32, GARD_OD_RO}, /* Bytes received */
     {0x2310u, 9u, GARD_OD_U32, GARD_OD_RO}, /* Capacity */
+    {0x2310u, 10u, GARD_OD_U32, GARD_OD_RO}, /* Commit status */
     {0x2311u, 0u, GARD_OD_DOMAIN, GARD_OD_RW}, /* Map data */
     {0x2320u, 0u, GARD_OD_U8, GARD_OD_RO}, /* highest sub-index */
     {0x2320u, 1u, GARD_OD_U8, GARD_OD_RW}, /* Shape */

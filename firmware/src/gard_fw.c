@@ -763,7 +763,8 @@ gard_fw_status_t gard_fw_run_mode(gard_fw_t *fw, uint32_t mode)
         return GARD_FW_EINVAL;
     }
     if ((fw->state != GARD_FW_STATE_READY && fw->state != GARD_FW_STATE_RUNNING) ||
-        !both_homed(fw)) {
+        !both_homed(fw) || fw->link.commit_pending) {
+        /* a queued upload commit (cfg.spring_staged) replaces the map first */
         return GARD_FW_ESTATE;
     }
     const gard_fw_status_t st = gard_fw_motion_set_mode(&fw->motion, mode, fw->pos_mm);

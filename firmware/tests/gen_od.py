@@ -99,7 +99,8 @@ rec(0x2300, "Active map", [
 rec(0x2310, "Map upload", [
     ("Width", U16, "rw", 0, 1, 65504), ("Height", U16, "rw", 0, 1, 65504), ("Resolution", R32, "rw", 0.25),
     ("Origin x", R32, "rw", 0.0), ("Origin y", R32, "rw", 0.0), ("CRC32", U32, "rw", 0),
-    ("Commit", U8, "wo", 0, 1, 1), ("Bytes received", U32, "ro", 0), ("Capacity", U32, "ro", 0)])
+    ("Commit", U8, "wo", 0, 1, 1), ("Bytes received", U32, "ro", 0), ("Capacity", U32, "ro", 0),
+    ("Commit status", U32, "ro", 0)])
 var(0x2311, "Map data", DOMAIN, "rw")
 rec(0x2320, "Map edit", [
     ("Shape", U8, "rw", 1, 1, 3), ("Value", U8, "rw", 1, 0, 1), ("P0", R32, "rw", 0.0), ("P1", R32, "rw", 0.0),

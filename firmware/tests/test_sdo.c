@@ -372,6 +372,54 @@ static void test_map_upload_circle(void)
     CHECK((double)FRAMES * 0.135 < 1000.0);
 }
 
+/* cfg.spring_staged (the MCU's): a commit (~8 M instructions on the M4F)
+ * is queued; the main loop runs it and 0x2310:10 gives its outcome, the
+ * abort code the request would have answered. */
+static void test_map_upload_staged(void)
+{
+    static gard_map_t ref;
+    static uint16_t idx[82u * 69u];
+    static uint32_t pool[MAP_SLOTS * 32u];
+    size_t len;
+    uint32_t v = 0u, gen = 0u, crc0 = 0u;
+    int steps = 0;
+    setup_ready();
+    FW.cfg.spring_staged = 1u;
+    len = encode_circle(120.0f);
+    CHECK_EQ(rd(0x2300u, 7u, &gen), 0u);
+    CHECK_EQ(rd(0x2300u, 6u, &crc0), 0u);
+    /* a wrong CRC is only found in the main loop: status = its abort code */
+    CHECK_EQ(upload_map(ENC, (uint32_t)len, gard_crc32(0u, ENC, len) ^ 1u), 0u);
+    CHECK_EQ(rd(0x2310u, 10u, &v), 0u);
+    CHECK_EQ(v, 1u); /* queued */
+    CHECK_EQ(wr(0x2310u, 7u, 1u, 1u), 0x08000022u);  /* one at a time */
+    CHECK_EQ(wr(0x2310u, 1u, 100u, 2u), 0x08000022u); /* the queued commit reads them */
+    CHECK_EQ(download(0x2311u, 0u, ENC, 8u), 0x08000022u);
+    CHECK_EQ(wr(0x2320u, 7u, 1u, 1u), 0x08000022u);
+    CHECK_EQ(wr(0x2011u, 0u, 2u, 1u), 0x08000022u);  /* no mode before the map is in */
+    CHECK(gard_fw_background_step(&FW, 1u) > 0);
+    CHECK_EQ(rd(0x2310u, 10u, &v), 0u);
+    CHECK_EQ(v, 0x05040004u);
+    CHECK_EQ(rd(0x2300u, 6u, &v), 0u);
+    CHECK_EQ(v, crc0); /* the old map kept */
+    /* the right CRC: queued, run, field rebuilt tile by tile, then modes */
+    CHECK_EQ(upload_map(ENC, (uint32_t)len, gard_crc32(0u, ENC, len)), 0u);
+    while (gard_fw_background_step(&FW, 1u) > 0) {
+        steps++;
+        tick();
+    }
+    CHECK(steps > 2);
+    CHECK_EQ(rd(0x2310u, 10u, &v), 0u);
+    CHECK_EQ(v, 0u);
+    circle_map(&ref, idx, sizeof(idx) / 2u, pool, sizeof(pool), 120.0f);
+    CHECK(maps_equal(&MAP, &ref));
+    CHECK_EQ(FIELD.valid, 1);
+    CHECK_EQ(rd(0x2300u, 7u, &v), 0u);
+    CHECK_EQ(v, gen + 1u);
+    CHECK_EQ(wr(0x2011u, 0u, 4u, 1u), 0u); /* AAN soft: the field is valid again */
+    CHECK_EQ(FW.state, GARD_FW_STATE_RUNNING);
+}
+
 static void test_corrupt_upload_keeps_map(void)
 {
     static gard_map_t ref;
@@ -932,6 +980,7 @@ int main(void)
     RUN(test_expedited_bytes);
     RUN(test_segmented_string);
     RUN(test_map_edit_staged);
+    RUN(test_map_upload_staged);
     RUN(test_map_upload_circle);
     RUN(test_corrupt_upload_keeps_map);
     RUN(test_codec_pool_too_small);

@@ -28,6 +28,7 @@
 
 #include "fake_hal.h"
 #include "gard_fw.h"
+#include "gard_map_codec.h"
 #include "gard_stm32f4_port.h"
 #include "icount.h"
 
@@ -358,6 +359,36 @@ static void circle_map(gard_port_core_t *core)
            "circle map and spring field in the port's buffers");
 }
 
+/* What a map upload's commit (0x2310:7, READY only) costs on the port's
+ * circle: CRC, check, re-initialise, decode and paint. ~50 ms at 168 MHz, so
+ * the MCU runs it in the main loop (gard_fw_background_step). */
+static void commit_cost(gard_port_core_t *core)
+{
+    size_t len = 0u;
+    uint32_t mixed = 0u, t0, crc_i, check_i, apply_i;
+    gard_map_t *m = &core->map;
+    expect(gard_map_codec_encode(m, core->upload, core->upload_bytes, &len) == GARD_FW_OK,
+           "the circle encodes into the upload buffer");
+    t0 = icount_now();
+    (void)gard_crc32(0u, core->upload, len);
+    crc_i = icount_instr(&IC, icount_since(t0));
+    t0 = icount_now();
+    expect(gard_map_codec_check(core->upload, len, m->grid.width, m->grid.height, &mixed) ==
+               GARD_FW_OK,
+           "the stream checks");
+    check_i = icount_instr(&IC, icount_since(t0));
+    t0 = icount_now();
+    expect(gard_map_init(m, m->grid.width, m->grid.height, m->res_mm, m->origin_mm[0],
+                         m->origin_mm[1], m->grid.index, m->grid.tiles_x * m->grid.tiles_y,
+                         m->grid.pool, (size_t)m->grid.slots * m->grid.tile_bytes) == GARD_OK &&
+               gard_map_codec_apply(m, core->upload, len) == GARD_FW_OK,
+           "the stream paints");
+    apply_i = icount_instr(&IC, icount_since(t0));
+    printf("commit_cost bytes %u crc %u check %u apply %u total %u\n", (unsigned)len,
+           (unsigned)crc_i, (unsigned)check_i, (unsigned)apply_i,
+           (unsigned)(crc_i + check_i + apply_i));
+}
+
 static void run_mode(const char *name, uint32_t mode, int n)
 {
     phase_begin(name);
@@ -403,6 +434,7 @@ int main(void)
                gard_fw_set_upload_buffer(&FW, core->upload, core->upload_bytes) == GARD_FW_OK,
            "firmware init");
     circle_map(core);
+    commit_cost(core);
     if (s_fail != 0) {
         return 1;
     }

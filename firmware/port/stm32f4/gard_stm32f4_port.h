@@ -61,6 +61,9 @@ static inline void gard_port_irq_restore(uint32_t primask)
 void Reset_Handler(void);
 void Default_Handler(void);
 void HardFault_Handler(void);
+void MemManage_Handler(void);
+void BusFault_Handler(void);
+void UsageFault_Handler(void);
 void SysTick_Handler(void);
 void CAN1_TX_IRQHandler(void);
 void CAN1_RX0_IRQHandler(void);
@@ -170,6 +173,14 @@ void gard_port_fatal(uint32_t code) __attribute__((noreturn));
 #define GARD_PORT_FATAL_FW_INIT 3u
 #define GARD_PORT_FATAL_HARDFAULT 4u
 #define GARD_PORT_FATAL_UNEXPECTED_IRQ 5u
+#define GARD_PORT_FATAL_MEMMANAGE 6u /* the MPU: the stack guard, or an XN region */
+#define GARD_PORT_FATAL_BUSFAULT 7u
+#define GARD_PORT_FATAL_USAGEFAULT 8u
+
+/* Bytes at the bottom of the stack the MPU forbids (startup.c): more than
+ * the largest stack frame (gard_map_codec_apply, 896 B), so that no frame
+ * can step over it. */
+#define GARD_PORT_STACK_GUARD_BYTES 1024u
 
 #ifdef GARD_PORT_QEMU_SMOKE
 /* smoke.c: the QEMU boot test (see docs/firmware.md). */

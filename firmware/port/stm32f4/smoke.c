@@ -38,23 +38,35 @@ __attribute__((noreturn)) static void smoke_exit(int ok)
     semihost_exit(ok);
 }
 
-/* The main loop's sleep. Default: no WFI, so that QEMU's -icount
+/* QEMU's -append line (semihosting), read once. "wfi": the device's WFI main
+ * loop, in real time; without it the loop polls, so that -icount
  * shift=3,sleep=off gives deterministic time (with WFI it coalesces two
  * SysTick periods into one wake-up: 2000 us gaps, an emulator artefact).
- * "wfi" on QEMU's -append line: the device's WFI loop, in real time. */
-static int s_wfi = -1;
+ * "stackguard": overflow the stack on purpose, expect the MPU guard. */
+static int cmdline_has(const char *word)
+{
+    static char cmd[96];
+    static int n = -1;
+    if (n < 0) {
+        n = semihost_cmdline(cmd, (int)sizeof cmd);
+    }
+    for (int i = 0; i < n; i++) {
+        int k = 0;
+        while (word[k] != '\0' && i + k < n && cmd[i + k] == word[k]) {
+            k++;
+        }
+        if (word[k] == '\0') {
+            return 1;
+        }
+    }
+    return 0;
+}
 
 int gard_port_smoke_use_wfi(void)
 {
+    static int s_wfi = -1;
     if (s_wfi < 0) {
-        static char cmd[96];
-        const int n = semihost_cmdline(cmd, (int)sizeof cmd);
-        s_wfi = 0;
-        for (int i = 0; i + 2 < n; i++) {
-            if (cmd[i] == 'w' && cmd[i + 1] == 'f' && cmd[i + 2] == 'i') {
-                s_wfi = 1;
-            }
-        }
+        s_wfi = cmdline_has("wfi");
     }
     return s_wfi;
 }
@@ -326,6 +338,33 @@ static void probe_hal_costs(void)
     (void)sink;
 }
 
+/* --- the MPU stack guard ---------------------------------------------------------- */
+
+static int s_stackguard;
+
+/* Eats 256 B of stack per level until the guard stops it (the bound is
+ * far beyond the 8 KB stack: only the guard ends it). */
+static uint32_t recurse(uint32_t depth)
+{
+    volatile uint32_t pad[64];
+    pad[depth & 63u] = depth;
+    if (depth > 100000u) {
+        return pad[0];
+    }
+    return recurse(depth + 1u) + pad[1];
+}
+
+static void stackguard_test(void)
+{
+    put_s("stack guard test: recursing into the guard at ");
+    put_x((uint32_t)(uintptr_t)&_sstack);
+    flush();
+    (void)recurse(0u);
+    put_s("FAIL the recursion came back");
+    flush();
+    smoke_exit(0);
+}
+
 void gard_port_smoke_begin(gard_port_core_t *core, gard_fw_status_t can_init)
 {
     uintptr_t sp;
@@ -344,6 +383,12 @@ void gard_port_smoke_begin(gard_port_core_t *core, gard_fw_status_t can_init)
     check(sp > (uintptr_t)&_sstack && sp <= (uintptr_t)&_estack,
           "stack in its own region (CCM on the device; QEMU 7.2 has no CCM)");
     check((SCB_CPACR & SCB_CPACR_CP10_CP11_FULL) == SCB_CPACR_CP10_CP11_FULL, "FPU enabled");
+    check((MPU_CTRL & MPU_CTRL_ENABLE) != 0u && (SCB_SHCSR & SCB_SHCSR_MEMFAULTENA) != 0u,
+          "MPU on with the stack guard, MemManage enabled");
+    if (cmdline_has("stackguard")) {
+        s_stackguard = 1;
+        stackguard_test();
+    }
     probe_core(core);
     if (!gard_port_smoke_use_wfi()) {
         probe_hal_costs();
@@ -457,9 +502,24 @@ void gard_port_smoke_after_tick(void *fw_)
 
 void gard_port_smoke_fatal(uint32_t code)
 {
+    if (s_stackguard) {
+        const uint32_t cfsr = SCB_CFSR;
+        put_s("FATAL ");
+        put_u(code);
+        put_s(", CFSR ");
+        put_x(cfsr);
+        flush();
+        /* MMFSR: MSTKERR (bit 4, the exception entry's push) or DACCVIOL (bit 1) */
+        check(code == GARD_PORT_FATAL_MEMMANAGE && (cfsr & 0x12u) != 0u,
+              "stack overflow caught by the MPU guard (MemManage), handler on a fresh stack");
+        put_s(s_failures == 0u ? "SMOKE OK" : "SMOKE FAILED");
+        flush();
+        smoke_exit(s_failures == 0u);
+    }
     put_s("FATAL ");
     put_u(code);
-    put_s(" (1 clock, 2 memory, 3 firmware init, 4 hard fault, 5 unexpected interrupt)");
+    put_s(" (1 clock, 2 memory, 3 firmware init, 4 hard fault, 5 unexpected interrupt, "
+          "6 MemManage, 7 bus fault, 8 usage fault)");
     flush();
     smoke_exit(0);
 }

@@ -174,7 +174,24 @@
 #define SCB_AIRCR_KEY (0x05FAu << 16)
 #define SCB_AIRCR_SYSRESETREQ (1u << 2)
 #define SCB_SHPR3 GARD_REG(0xE000ED20u) /* [31:24] SysTick priority */
+#define SCB_SHCSR GARD_REG(0xE000ED24u)
+#define SCB_SHCSR_MEMFAULTENA (1u << 16)
+#define SCB_SHCSR_BUSFAULTENA (1u << 17)
+#define SCB_SHCSR_USGFAULTENA (1u << 18)
+#define SCB_CFSR GARD_REG(0xE000ED28u) /* MMFSR [7:0], BFSR [15:8], UFSR [31:16] */
 #define SCB_CPACR GARD_REG(0xE000ED88u)
+/* PMSAv7 MPU (8 regions, ARMv7-M B3.5) */
+#define MPU_TYPE GARD_REG(0xE000ED90u)
+#define MPU_CTRL GARD_REG(0xE000ED94u)
+#define MPU_CTRL_ENABLE (1u << 0)
+#define MPU_CTRL_PRIVDEFENA (1u << 2) /* the default map for what no region covers */
+#define MPU_RNR GARD_REG(0xE000ED98u)
+#define MPU_RBAR GARD_REG(0xE000ED9Cu)
+#define MPU_RASR GARD_REG(0xE000EDA0u)
+#define MPU_RASR_ENABLE (1u << 0)
+#define MPU_RASR_SIZE(log2_bytes) (((log2_bytes) - 1u) << 1)
+#define MPU_RASR_AP_NONE (0u << 24)
+#define MPU_RASR_XN (1u << 28)
 #define SCB_CPACR_CP10_CP11_FULL (0xFu << 20)
 #define NVIC_ISER(n) GARD_REG(0xE000E100u + 4u * (n))
 #define NVIC_IPR_BYTE(irq) (*(volatile uint8_t *)(uintptr_t)(0xE000E400u + (irq)))

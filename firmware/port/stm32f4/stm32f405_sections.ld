@@ -29,7 +29,7 @@ SECTIONS
 
   .stack (NOLOAD) :
   {
-    . = ALIGN(8);
+    . = ALIGN(1024); /* the MPU guard, 1 KB at the bottom (startup.c): aligned to its size */
     _sstack = .;
     . += GARD_STACK_SIZE;
     . = ALIGN(8);

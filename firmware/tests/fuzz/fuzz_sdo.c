@@ -5,7 +5,9 @@
  * Input byte 0 even: the rest is a map stream, decoded (check + apply) for
  * a geometry taken from bytes 1..2. Odd: the rest is a sequence of 10-byte
  * records {kind, dlc, data[8]}; kind selects the COB-ID (SDO request, NMT,
- * RPDO1, RPDO2, a tick). Invariants: no crash / UB, the map stays
+ * RPDO1, RPDO2, a tick, a main-loop step). Byte 0 bit 1 runs the device
+ * with the MCU's cfg.spring_staged (edits and commits queued for
+ * gard_fw_background_step). Invariants: no crash / UB, the map stays
  * consistent (slots used <= capacity), every SDO response is on 0x590. */
 #include <stdint.h>
 #include <string.h>
@@ -32,12 +34,13 @@ static gard_ring_cache_t RINGS;
 static gard_ctrl_t CTRL;
 static uint8_t UPLOAD[4096];
 
-static void setup(void)
+static void setup(int staged)
 {
     gard_ctrl_params_t p;
     fake_hal_init(&F);
     fake_attach_drives(&F, 100.0, 80.0);
     gard_fw_config_default(&CFG);
+    CFG.spring_staged = staged ? 1u : 0u;
     if (gard_fw_init(&FW, &F.hal, &CFG) != GARD_FW_OK) {
         __builtin_trap();
     }
@@ -85,7 +88,7 @@ int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size)
         }
         return 0;
     }
-    setup();
+    setup((data[0] & 2u) != 0u);
     for (i = 1u; i + 10u <= size; i += 10u) {
         gard_hal_can_frame_t f, r;
         uint8_t n = 0u;
@@ -97,6 +100,9 @@ int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size)
             if (kind == 7u) {
                 fake_advance(&F, 1000u);
                 (void)gard_fw_tick(&FW);
+            } else if (kind == 6u && gard_fw_background_step(&FW, 1u + data[i + 1] % 4u) < 0 &&
+                       CFG.spring_staged == 0u) {
+                __builtin_trap(); /* nothing is ever queued unstaged */
             }
             f.id = 0x610u;
             f.dlc = 8u;
