@@ -42,7 +42,8 @@ def _cmd_device(a) -> int:
     with GardDevice.connect(a.interface, a.channel, bitrate=a.bitrate) as dev:
         if a.action == "status":
             print(json.dumps({"state": dev.state, "homed": dev.homed, "faults": dev.faults,
-                              "map": dev.map_info(), "position_mm": list(dev.position_mm)}, indent=1))
+                              "map": dev.map_info(), "position_mm": list(dev.position_mm),
+                              "platform": dev.platform()}, indent=1))
         elif a.action == "home":
             dev.home()
             print(dev.wait_state("ready", "protective_stop", timeout_s=a.timeout))

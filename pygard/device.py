@@ -214,6 +214,19 @@ class GardDevice:
     def homed(self) -> bool:
         return bool(self.read(0x2000, 5, "B"))
 
+    RESET_CAUSES = ("unknown", "power_on", "pin", "brown_out", "software", "watchdog",
+                    "window_watchdog", "low_power")
+
+    def platform(self) -> dict:
+        """Object 0x2001: why the controller last reset ("watchdog" means its
+        ticks stopped), and the brown-out / read-out protection levels its
+        option bytes hold (None when the platform has none, e.g. emulated)."""
+        cause = self.read(0x2001, 1, "B")
+        bor, rdp = self.read(0x2001, 2, "B"), self.read(0x2001, 3, "B")
+        return {"reset_cause": self.RESET_CAUSES[cause] if cause < len(self.RESET_CAUSES) else cause,
+                "brown_out_level": None if bor == 0xFF else bor,
+                "readout_protection": None if rdp == 0xFF else rdp}
+
     def wait_state(self, *states: str, timeout_s: float = 30.0, poll_s: float = 0.05) -> str:
         t0 = time.monotonic()
         while True:

@@ -138,6 +138,9 @@ class EmulatedDevice:
         self.fw = ffi.new("gard_fw_t *")
         self.port.now_us = rig.now_us()
         check(lib.gard_fw_init(self.fw, ffi.addressof(self.port, "hal"), self.cfg), "gard_fw_init")
+        # an emulated device always powers on; no option bytes (0xFF: unknown)
+        check(lib.gard_fw_set_platform(self.fw, ffi.new("gard_fw_platform_t *", (1, 0xFF, 0xFF))),
+              "gard_fw_set_platform")
         self.controller = None
         if controller is not None:
             self.attach(controller)

@@ -79,6 +79,14 @@ def test_upload_run_edit_fault_reset_round_trip(dev):
     dev.wait_state("ready", timeout_s=10)
 
 
+def test_platform_object_reports_the_boot(dev):
+    assert dev.platform() == {"reset_cause": "power_on", "brown_out_level": None,
+                              "readout_protection": None}
+    with pytest.raises(GardDeviceError) as e:
+        dev.write(0x2001, 1, "B", 5)
+    assert e.value.abort_code == 0x06010002  # read-only
+
+
 def test_bad_input_gets_the_documented_abort_and_changes_nothing(dev):
     dev.wait_state("ready", timeout_s=10)
     before = dev.map_info()

@@ -115,6 +115,28 @@ typedef struct gard_fw_telemetry {
     uint32_t tick_duration_us;            /* of the previous tick              */
 } gard_fw_telemetry_t;
 
+/* What the platform says about this boot (object 0x2001), set by the port
+ * before the first tick; the host port reports a power-on reset. */
+typedef enum {
+    GARD_FW_RESET_UNKNOWN = 0,
+    GARD_FW_RESET_POWER_ON = 1,
+    GARD_FW_RESET_PIN = 2,       /* the reset pin (a debugger, a button) */
+    GARD_FW_RESET_BROWN_OUT = 3, /* supply below the brown-out level      */
+    GARD_FW_RESET_SOFTWARE = 4,
+    GARD_FW_RESET_WATCHDOG = 5,  /* the independent watchdog: ticks stopped */
+    GARD_FW_RESET_WINDOW_WATCHDOG = 6,
+    GARD_FW_RESET_LOW_POWER = 7,
+    GARD_FW_RESET_COUNT
+} gard_fw_reset_cause_t;
+
+#define GARD_FW_PLATFORM_UNKNOWN 0xFFu
+
+typedef struct gard_fw_platform {
+    uint8_t reset_cause;     /* gard_fw_reset_cause_t                          */
+    uint8_t brown_out_level; /* 0 off, 1..3 (STM32: BOR level), 0xFF unknown   */
+    uint8_t readout_protect; /* 0, 1, 2 (STM32: RDP level), 0xFF unknown       */
+} gard_fw_platform_t;
+
 typedef struct gard_fw {
     const gard_hal_t *hal;
     gard_fw_config_t cfg;
@@ -173,6 +195,7 @@ typedef struct gard_fw {
     uint64_t reset_deadline_us;
     gard_fw_status_t last_reset;          /* result of the last reset request */
     uint32_t reset_refused;               /* persisting causes at refusal     */
+    gard_fw_platform_t platform;          /* gard_fw_set_platform              */
     /* host link: CANopen node 0x10 (gard_device_od.h) */
     gard_fw_link_t link;
     /* telemetry */
@@ -193,6 +216,10 @@ gard_fw_status_t gard_fw_init(gard_fw_t *fw, const gard_hal_t *hal, const gard_f
 /* The fixed-rate tick (see above). EINVAL on NULL, ESTATE if re-entered.
  * Bounded time: at most rx_budget frames, 3 ADC words, 10 frames out. */
 gard_fw_status_t gard_fw_tick(gard_fw_t *fw);
+
+/* The platform's boot facts for object 0x2001. EINVAL: NULL or a reset
+ * cause beyond GARD_FW_RESET_COUNT (nothing stored). */
+gard_fw_status_t gard_fw_set_platform(gard_fw_t *fw, const gard_fw_platform_t *p);
 
 /* Between ticks (optional): drain CAN reception and read ready ADC words,
  * which shortens the force latency. ESTATE inside a tick. */

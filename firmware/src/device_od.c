@@ -416,6 +416,14 @@ static uint32_t read_value(const gard_fw_t *fw, uint16_t index, uint8_t sub, uin
         default: v[0] = (uint8_t)highest_sub(index); break;
         }
         return A_OK;
+    case 0x2001u:
+        switch (sub) {
+        case 1u: v[0] = fw->platform.reset_cause; break;
+        case 2u: v[0] = fw->platform.brown_out_level; break;
+        case 3u: v[0] = fw->platform.readout_protect; break;
+        default: v[0] = (uint8_t)highest_sub(index); break;
+        }
+        return A_OK;
     case 0x2011u: v[0] = current_mode(fw); return A_OK;
     case 0x2012u:
         if (sub == 0u) { v[0] = 4u; } else { put_f(v, l->move[sub - 1u]); }

@@ -99,6 +99,8 @@ gard_fw_status_t gard_fw_init(gard_fw_t *fw, const gard_hal_t *hal, const gard_f
     fw->hal = hal;
     fw->cfg = *cfg;
     fw->cfg.safety.tick_period_us = cfg->tick_period_us;
+    fw->platform.brown_out_level = GARD_FW_PLATFORM_UNKNOWN;
+    fw->platform.readout_protect = GARD_FW_PLATFORM_UNKNOWN;
     fw->state = GARD_FW_STATE_BOOT;
     fw->state_us = now;
     fw->need_reconfigure = true;
@@ -756,6 +758,15 @@ gard_fw_status_t gard_fw_jog(gard_fw_t *fw, float vx_mm_s, float vy_mm_s)
 }
 
 /* gard_fw_attach_core and gard_fw_set_upload_buffer: device_od.c */
+
+gard_fw_status_t gard_fw_set_platform(gard_fw_t *fw, const gard_fw_platform_t *p)
+{
+    if (fw == NULL || p == NULL || p->reset_cause >= (uint8_t)GARD_FW_RESET_COUNT) {
+        return GARD_FW_EINVAL;
+    }
+    fw->platform = *p;
+    return GARD_FW_OK;
+}
 
 gard_fw_status_t gard_fw_run_mode(gard_fw_t *fw, uint32_t mode)
 {

@@ -73,6 +73,8 @@ for k, m in enumerate(TPDO_MAP):
 rec(0x2000, "Device status", [("State", U8, "ro", 0), ("First fault", U8, "ro", 0), ("Fault mask", U32, "ro", 0),
                               ("Mode", U8, "ro", 0), ("Homed", U8, "ro", 0), ("Motion flags", U32, "ro", 0),
                               ("Last command result", I32, "ro", 0)])
+rec(0x2001, "Platform", [("Reset cause", U8, "ro", 0), ("Brown-out level", U8, "ro", 0xFF),
+                         ("Read-out protection", U8, "ro", 0xFF)])
 var(0x2010, "Command", U8, "wo", 0, 1, 5)
 var(0x2011, "Mode select", U8, "rw", 0, 0, 5)
 rec(0x2012, "Move to", [("Target x", R32, "rw", 0.0), ("Target y", R32, "rw", 0.0),

@@ -973,6 +973,27 @@ static void test_api_validation(void)
     CHECK_EQ(gard_sdo_server_on_frame(NULL, &R, 0u, &R), GARD_FW_EINVAL);
     CHECK_EQ(gard_sdo_server_init(&FW.link.sdo, 0u, 1u, NULL), GARD_FW_EINVAL);
     CHECK_EQ(gard_fw_attach_core(&FW, NULL, NULL, NULL, NULL, 0u), GARD_FW_OK);
+    /* 0x2001 platform: unknown until the port says, bad causes refused */
+    {
+        uint32_t v = 0u;
+        gard_fw_platform_t p = {GARD_FW_RESET_WATCHDOG, 3u, 1u};
+        CHECK_EQ(rd(0x2001u, 1u, &v), 0u);
+        CHECK_EQ(v, GARD_FW_RESET_UNKNOWN);
+        CHECK_EQ(rd(0x2001u, 2u, &v), 0u);
+        CHECK_EQ(v, GARD_FW_PLATFORM_UNKNOWN);
+        CHECK_EQ(gard_fw_set_platform(&FW, &p), GARD_FW_OK);
+        CHECK_EQ(rd(0x2001u, 1u, &v), 0u);
+        CHECK_EQ(v, GARD_FW_RESET_WATCHDOG);
+        CHECK_EQ(rd(0x2001u, 3u, &v), 0u);
+        CHECK_EQ(v, 1u);
+        p.reset_cause = (uint8_t)GARD_FW_RESET_COUNT;
+        CHECK_EQ(gard_fw_set_platform(&FW, &p), GARD_FW_EINVAL);
+        CHECK_EQ(gard_fw_set_platform(NULL, &p), GARD_FW_EINVAL);
+        CHECK_EQ(gard_fw_set_platform(&FW, NULL), GARD_FW_EINVAL);
+        CHECK_EQ(rd(0x2001u, 1u, &v), 0u);
+        CHECK_EQ(v, GARD_FW_RESET_WATCHDOG); /* unchanged */
+        CHECK_EQ(wr(0x2001u, 1u, 0u, 1u), 0x06010002u);
+    }
 }
 
 int main(void)

@@ -47,6 +47,8 @@ typedef struct gard_fw_telemetry {
 } gard_fw_telemetry_t;
 
 typedef struct gard_fw { uint32_t tick_count; ...; } gard_fw_t;
+typedef struct gard_fw_platform { uint8_t reset_cause; uint8_t brown_out_level; uint8_t readout_protect; } gard_fw_platform_t;
+gard_fw_status_t gard_fw_set_platform(gard_fw_t *fw, const gard_fw_platform_t *p);
 
 gard_fw_status_t gard_fw_config_default(gard_fw_config_t *cfg);
 gard_fw_status_t gard_fw_init(gard_fw_t *fw, const gard_hal_t *hal, const gard_fw_config_t *cfg);

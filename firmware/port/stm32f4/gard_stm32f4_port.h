@@ -81,6 +81,8 @@ gard_fw_status_t gard_port_clock_init(void);
 /* --- HAL (hal_stm32f4.c) ------------------------------------------------- */
 /* Reset cause (RCC_CSR flags at boot), cleared in hardware. */
 uint32_t gard_port_reset_flags(void);
+/* Reset cause and option-byte levels for gard_fw_set_platform (0x2001). */
+void gard_port_platform(gard_fw_platform_t *p);
 /* IWDG on (~10 ms from the 32 kHz LSI), frozen while a debugger halts the
  * core. Cannot be stopped again. */
 void gard_port_watchdog_start(void);

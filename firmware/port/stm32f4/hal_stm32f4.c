@@ -254,6 +254,40 @@ void gard_port_watchdog_kick(void)
     IWDG_KR = IWDG_KEY_KICK;
 }
 
+/* The boot's facts for the host (object 0x2001): why the MCU reset, from
+ * RCC_CSR's flags (a power-on also sets PIN and BOR, a watchdog reset also
+ * PIN: the most specific wins), and the brown-out and read-out protection
+ * levels the option bytes hold. A device for patients wants BOR level 3
+ * (2.70 V: the core stays in reset below the 168 MHz / 5 wait-state range)
+ * and RDP >= 1; both are programmed with the option bytes (docs/firmware.md,
+ * "Before the first flash"), not by the firmware. */
+void gard_port_platform(gard_fw_platform_t *p)
+{
+    const uint32_t f = gard_port_reset_flags();
+    const uint32_t opt = FLASH_OPTCR;
+    const uint32_t rdp = FLASH_OPTCR_RDP(opt);
+    static const uint8_t k_bor[4] = {3u, 2u, 1u, 0u};
+    if ((f & RCC_CSR_IWDGRSTF) != 0u) {
+        p->reset_cause = GARD_FW_RESET_WATCHDOG;
+    } else if ((f & RCC_CSR_WWDGRSTF) != 0u) {
+        p->reset_cause = GARD_FW_RESET_WINDOW_WATCHDOG;
+    } else if ((f & RCC_CSR_LPWRRSTF) != 0u) {
+        p->reset_cause = GARD_FW_RESET_LOW_POWER;
+    } else if ((f & RCC_CSR_SFTRSTF) != 0u) {
+        p->reset_cause = GARD_FW_RESET_SOFTWARE;
+    } else if ((f & RCC_CSR_PORRSTF) != 0u) {
+        p->reset_cause = GARD_FW_RESET_POWER_ON;
+    } else if ((f & RCC_CSR_BORRSTF) != 0u) {
+        p->reset_cause = GARD_FW_RESET_BROWN_OUT;
+    } else if ((f & RCC_CSR_PINRSTF) != 0u) {
+        p->reset_cause = GARD_FW_RESET_PIN;
+    } else {
+        p->reset_cause = GARD_FW_RESET_UNKNOWN;
+    }
+    p->brown_out_level = k_bor[FLASH_OPTCR_BOR_LEV(opt)];
+    p->readout_protect = rdp == 0xAAu ? 0u : (rdp == 0xCCu ? 2u : 1u);
+}
+
 static void port_watchdog_kick(void *ctx)
 {
     port_state_t *p = (port_state_t *)ctx;

@@ -72,6 +72,11 @@ int main(void)
         gard_fw_set_upload_buffer(&s_fw, core->upload, core->upload_bytes) != GARD_FW_OK) {
         gard_port_fatal(GARD_PORT_FATAL_FW_INIT);
     }
+    {
+        gard_fw_platform_t platform;
+        gard_port_platform(&platform);
+        (void)gard_fw_set_platform(&s_fw, &platform);
+    }
 #ifdef GARD_PORT_QEMU_SMOKE
     gard_port_smoke_begin(core, can_init);
 #else

@@ -385,6 +385,21 @@ void gard_port_smoke_begin(gard_port_core_t *core, gard_fw_status_t can_init)
     check((SCB_CPACR & SCB_CPACR_CP10_CP11_FULL) == SCB_CPACR_CP10_CP11_FULL, "FPU enabled");
     check((MPU_CTRL & MPU_CTRL_ENABLE) != 0u && (SCB_SHCSR & SCB_SHCSR_MEMFAULTENA) != 0u,
           "MPU on with the stack guard, MemManage enabled");
+    {
+        gard_fw_platform_t pf;
+        gard_port_platform(&pf);
+        put_s("platform (0x2001): reset cause ");
+        put_u(pf.reset_cause);
+        put_s(", brown-out level ");
+        put_u(pf.brown_out_level);
+        put_s(", read-out protection ");
+        put_u(pf.readout_protect);
+        put_s(" (QEMU: RCC_CSR and FLASH_OPTCR read 0)");
+        flush();
+        check(pf.reset_cause < (uint8_t)GARD_FW_RESET_COUNT && pf.brown_out_level <= 3u &&
+                  pf.readout_protect <= 2u,
+              "platform facts in range");
+    }
     if (cmdline_has("stackguard")) {
         s_stackguard = 1;
         stackguard_test();

@@ -53,7 +53,13 @@
 #define RCC_CSR GARD_REG(RCC_BASE + 0x74u)
 #define RCC_CSR_RMVF (1u << 24)
 #define RCC_CSR_FLAGS_MASK (0xFEu << 24) /* BORRSTF .. LPWRRSTF */
+#define RCC_CSR_BORRSTF (1u << 25)
+#define RCC_CSR_PINRSTF (1u << 26)
+#define RCC_CSR_PORRSTF (1u << 27)
+#define RCC_CSR_SFTRSTF (1u << 28)
 #define RCC_CSR_IWDGRSTF (1u << 29)
+#define RCC_CSR_WWDGRSTF (1u << 30)
+#define RCC_CSR_LPWRRSTF (1u << 31)
 
 /* --- PWR (RM0090 5.4) --------------------------------------------------- */
 #define PWR_CR GARD_REG(0x40007000u)
@@ -61,6 +67,10 @@
 
 /* --- FLASH interface (RM0090 3.9) -------------------------------------- */
 #define FLASH_ACR GARD_REG(0x40023C00u)
+/* Option control register: the option bytes as loaded at reset (RM0090 3.9.10) */
+#define FLASH_OPTCR GARD_REG(0x40023C14u)
+#define FLASH_OPTCR_BOR_LEV(v) (((v) >> 2) & 3u) /* 3 off, 2 level 1, 1 level 2, 0 level 3 */
+#define FLASH_OPTCR_RDP(v) (((v) >> 8) & 0xFFu)  /* 0xAA level 0, 0xCC level 2, else 1 */
 #define FLASH_ACR_LATENCY_MASK 7u
 #define FLASH_ACR_LATENCY_5WS 5u /* 150 < HCLK <= 168 MHz at 2.7-3.6 V (table 10) */
 #define FLASH_ACR_PRFTEN (1u << 8)
