@@ -18,6 +18,8 @@ from typing import Optional
 
 import numpy as np
 
+from emulator import contract
+
 from ._gard import ffi, lib
 from .core import MODES, Controller
 from .errors import GardStateError, check
@@ -95,23 +97,93 @@ def gard_py_can_status(py):
     return ffi.from_handle(py).rig.can_status()
 
 
+# The per-tick record: the firmware's telemetry (gard_fw_telemetry_t), the
+# DRIVE_ENABLE pin as the rig sees it and the emulator's exact axis state.
+_COLS = ("tick", "t_us", "state", "first_fault", "faults", "motion_flags",
+         "pos_x", "pos_y", "vel_x", "vel_y", "tgt_x", "tgt_y", "des_x", "des_y",
+         "fx", "fy", "fz", "force_age_us", "sw_x", "sw_y", "cw_x", "cw_y", "ds_x", "ds_y",
+         "hp_x", "hp_y", "tick_gap_us", "enable_pin", "true_x", "true_y", "true_vx", "true_vy")
+
+
 @dataclass
 class Telemetry:
-    """Per-tick records of a run, as numpy arrays (one row per tick)."""
+    """Per-tick records of a run, as numpy arrays (one row per firmware tick)."""
 
+    tick: np.ndarray
+    t_us: np.ndarray
     t_s: np.ndarray
     state: np.ndarray
+    first_fault: np.ndarray
     faults: np.ndarray
     motion_flags: np.ndarray
-    pos_mm: np.ndarray
-    vel_mm_s: np.ndarray
-    target_mm_s: np.ndarray   # sent to the drives (after feed-forward and clamp)
-    desired_mm_s: np.ndarray  # the motion source's output (the virtual dynamics' velocity)
-    force_n: np.ndarray
-    true_pos_mm: np.ndarray  # the emulator's exact axis position
+    pos_mm: np.ndarray          # the firmware's (homed) position, (n, 2)
+    vel_mm_s: np.ndarray        # drive velocity actual, (n, 2)
+    target_mm_s: np.ndarray     # sent to the drives (after feed-forward and clamp)
+    desired_mm_s: np.ndarray    # the motion source's output (the virtual dynamics' velocity)
+    force_n: np.ndarray         # (n, 3)
+    force_age_us: np.ndarray
+    statusword: np.ndarray      # (n, 2)
+    controlword: np.ndarray     # (n, 2), sent in that tick
+    drive_state: np.ndarray     # (n, 2), CiA 402 state as the firmware decoded it
+    homing_phase: np.ndarray    # (n, 2)
+    tick_gap_us: np.ndarray
+    enable_pin: np.ndarray      # DRIVE_ENABLE as the rig sees it at the end of the tick
+    true_pos_mm: np.ndarray     # the emulator's exact axis position, (n, 2)
+    true_vel_mm_s: np.ndarray   # ... and velocity, (n, 2)
 
     def __len__(self):
-        return len(self.t_s)
+        return len(self.t_us)
+
+    @classmethod
+    def from_rows(cls, rows) -> "Telemetry":
+        a = np.array(rows, dtype=np.float64).reshape(-1, len(_COLS))
+        c = {n: a[:, i] for i, n in enumerate(_COLS)}
+
+        def i(n):
+            return c[n].astype(np.int64)
+
+        def two(x, y, f=np.float64):
+            return np.column_stack([c[x], c[y]]).astype(f)
+        return cls(tick=i("tick"), t_us=i("t_us"), t_s=c["t_us"] / 1e6, state=i("state"),
+                   first_fault=i("first_fault"), faults=i("faults"), motion_flags=i("motion_flags"),
+                   pos_mm=two("pos_x", "pos_y"), vel_mm_s=two("vel_x", "vel_y"),
+                   target_mm_s=two("tgt_x", "tgt_y"), desired_mm_s=two("des_x", "des_y"),
+                   force_n=np.column_stack([c["fx"], c["fy"], c["fz"]]), force_age_us=i("force_age_us"),
+                   statusword=two("sw_x", "sw_y", np.int64), controlword=two("cw_x", "cw_y", np.int64),
+                   drive_state=two("ds_x", "ds_y", np.int64), homing_phase=two("hp_x", "hp_y", np.int64),
+                   tick_gap_us=i("tick_gap_us"), enable_pin=i("enable_pin"),
+                   true_pos_mm=two("true_x", "true_y"), true_vel_mm_s=two("true_vx", "true_vy"))
+
+    def as_dict(self) -> dict:
+        return {k: getattr(self, k) for k in self.__dataclass_fields__}
+
+    def tail(self, i: int) -> "Telemetry":
+        """The rows from ``i`` on."""
+        return Telemetry(**{k: v[i:] for k, v in self.as_dict().items()})
+
+    @staticmethod
+    def first(mask: np.ndarray) -> Optional[int]:
+        """Index of the first True in ``mask`` (None if none)."""
+        idx = np.flatnonzero(mask)
+        return int(idx[0]) if len(idx) else None
+
+    def fault_tick(self, name: str) -> Optional[int]:
+        """Row where fault ``name``'s bit first appears."""
+        return self.first((self.faults & fault_bit(name)) != 0)
+
+    def any_fault_tick(self) -> Optional[int]:
+        return self.first(self.faults != 0)
+
+
+def fault_bit(name: str) -> int:
+    """GARD_FW_FAULT_BIT of a fault name (gard_fw_fault_name)."""
+    for f in range(1, 32):
+        n = ffi.string(lib.gard_fw_fault_name(f)).decode()
+        if n == name:
+            return 1 << (f - 1)
+        if n == "?":
+            break
+    raise ValueError(f"unknown fault {name!r}")
 
 
 class EmulatedDevice:
@@ -121,7 +193,8 @@ class EmulatedDevice:
     # and commits queued for the main loop, one ADS1232 word per tick.
     MCU_CONFIG = {"spring_staged": 1, "adc.words_per_poll": 1}
 
-    def __init__(self, rig, controller: Optional[Controller] = None, config: Optional[dict] = None):
+    def __init__(self, rig, controller: Optional[Controller] = None, config: Optional[dict] = None,
+                 monitor_wire: bool = False):
         self.rig = rig
         self._pin_write, self._pin_read = rig.pin_table()
         self._can_port = rig.port
@@ -147,6 +220,11 @@ class EmulatedDevice:
         self._kicks = 0
         self._record = None
         self.ticks = 0
+        # monitor_wire: keep every RPDO1 that completed on the bus (what the
+        # drives were told): (t_us, node, controlword, target counts/s)
+        self.wire_rpdo: list = []
+        if monitor_wire:
+            rig.bus.add_monitor(self._on_wire)
         rig.set_tick(self._tick)
 
     def _set_config(self, key: str, value) -> None:
@@ -177,11 +255,21 @@ class EmulatedDevice:
 
     def _snapshot(self):
         t = lib.gard_fw_telemetry(self.fw)
-        px, py = self.rig.position_mm()
-        return (t.time_us, t.state, t.faults, t.motion_flags, t.pos_mm[0], t.pos_mm[1],
-                t.vel_mm_s[0], t.vel_mm_s[1], t.target_mm_s[0], t.target_mm_s[1],
-                t.desired_mm_s[0], t.desired_mm_s[1],
-                t.force_n[0], t.force_n[1], px, py)
+        rig = self.rig
+        px, py = rig.position_mm()
+        vx, vy = rig.velocity_mm_s()
+        return (t.tick, t.time_us, t.state, t.first_fault, t.faults, t.motion_flags,
+                t.pos_mm[0], t.pos_mm[1], t.vel_mm_s[0], t.vel_mm_s[1],
+                t.target_mm_s[0], t.target_mm_s[1], t.desired_mm_s[0], t.desired_mm_s[1],
+                t.force_n[0], t.force_n[1], t.force_n[2], t.force_age_us,
+                t.statusword[0], t.statusword[1], t.controlword[0], t.controlword[1],
+                t.drive_state[0], t.drive_state[1], t.homing_phase[0], t.homing_phase[1],
+                t.tick_gap_us, rig.gpio_read(contract.DRIVE_ENABLE), px, py, vx, vy)
+
+    def _on_wire(self, t_us, can_id, data, sender):
+        if contract.COB_RPDO1 + 1 <= can_id <= contract.COB_RPDO1 + 2 and len(data) >= 6:
+            self.wire_rpdo.append((t_us, can_id - contract.COB_RPDO1, int.from_bytes(data[0:2], "little"),
+                                   int.from_bytes(data[2:6], "little", signed=True)))
 
     # -- commands (the host link will carry these) -------------------------------
     def attach(self, controller: Controller, upload_bytes: int = 64 * 1024) -> None:
@@ -278,18 +366,30 @@ class EmulatedDevice:
             raise GardStateError(f"device did not reach READY: state {self.state}, faults {names} (first {first})")
         return t
 
+    def start_recording(self) -> None:
+        self._record = []
+
+    def stop_recording(self) -> Telemetry:
+        rows, self._record = self._record or [], None
+        return Telemetry.from_rows(rows)
+
     def record(self, seconds: float) -> Telemetry:
         """Run for ``seconds`` recording every tick."""
-        self._record = []
+        self.start_recording()
         try:
             self.run_for(seconds)
-            rows = np.array(self._record, dtype=np.float64).reshape(-1, 16)
         finally:
-            self._record = None
-        return Telemetry(t_s=rows[:, 0] / 1e6, state=rows[:, 1].astype(int), faults=rows[:, 2].astype(np.uint32),
-                         motion_flags=rows[:, 3].astype(np.uint32), pos_mm=rows[:, 4:6], vel_mm_s=rows[:, 6:8],
-                         target_mm_s=rows[:, 8:10], desired_mm_s=rows[:, 10:12], force_n=rows[:, 12:14],
-                         true_pos_mm=rows[:, 14:16])
+            tel = self.stop_recording()
+        return tel
+
+    def record_until(self, predicate, timeout_s: float, step_s: float = 0.005) -> Telemetry:
+        """Run until ``predicate(self)``, recording every tick (GardStateError on timeout)."""
+        self.start_recording()
+        try:
+            self.run_until(predicate, timeout_s, step_s)
+        finally:
+            tel = self.stop_recording()
+        return tel
 
     def close(self) -> None:
         self.rig.set_tick(None)

@@ -3,14 +3,12 @@
 Everything here is test equipment layered over the public pieces of
 ``pygard.hil.EmulatedDevice`` and ``emulator.rig.Rig``:
 
-* :class:`HilDevice` records, every firmware tick, the firmware's telemetry
-  record *plus* what the base class does not keep (controlword/statusword,
-  CiA 402 drive states, homing phases, the DRIVE_ENABLE pin as the rig sees
-  it, the emulator's true position and velocity, the tick counter), so a
-  test can line up "fault bit appears" with "targets 0, relay open, quick
-  stop" tick by tick;
-* a CAN wire monitor keeps the RPDO1 frames that actually completed on the
-  bus (what the drives were told, not what the firmware meant to say);
+* :class:`HilDevice` is ``pygard.hil.EmulatedDevice`` with its CAN wire
+  monitor on (the RPDO1 frames that completed on the bus: what the drives
+  were told, not what the firmware meant to say); its per-tick record
+  (controlwords, drive states, the DRIVE_ENABLE pin, the emulator's true
+  position...) lets a test line up "fault bit appears" with "targets 0,
+  relay open, quick stop" tick by tick;
 * fixtures build a booted, homed device (about 6 emulated s, ~0.3 s wall).
 
 The whole directory is budgeted at well under 90 s wall: every test keeps
@@ -20,7 +18,6 @@ from __future__ import annotations
 
 import os
 import sys
-from dataclasses import dataclass
 from typing import Callable, Optional
 
 import numpy as np
@@ -31,8 +28,7 @@ if _ROOT not in sys.path:
 
 from emulator import contract  # noqa: E402
 from emulator.rig import Rig, RigConfig  # noqa: E402
-from pygard._gard import ffi, lib  # noqa: E402
-from pygard.hil import STATES, EmulatedDevice  # noqa: E402
+from pygard.hil import STATES, EmulatedDevice, Telemetry  # noqa: E402
 
 # -- constants of the firmware / contract the tests check against ----------------
 SOFT_MIN = np.array([2.0, 2.0])          # firmware config safety.soft_min_mm (default)
@@ -52,83 +48,11 @@ CIA402_STATES = ["unknown", "not_ready", "switch_on_disabled", "ready_to_switch_
                  "operation_enabled", "quick_stop_active", "fault_reaction", "fault"]
 CIA402 = {name: i for i, name in enumerate(CIA402_STATES)}
 
-FAULT_BIT = {}
-for _f in range(1, 32):
-    _name = ffi.string(lib.gard_fw_fault_name(_f)).decode()
-    if _name == "?":
-        break
-    FAULT_BIT[_name] = 1 << (_f - 1)
-
-_COLS = ["tick", "t_us", "state", "first_fault", "faults", "motion_flags",
-         "pos_x", "pos_y", "vel_x", "vel_y", "tgt_x", "tgt_y", "fx", "fy", "fz", "force_age_us",
-         "sw_x", "sw_y", "cw_x", "cw_y", "ds_x", "ds_y", "hp_x", "hp_y", "tick_gap_us",
-         "enable_pin", "true_x", "true_y", "true_vx", "true_vy"]
-
-
-@dataclass
-class Tel:
-    """Per-tick record: one row per firmware tick (numpy arrays)."""
-
-    tick: np.ndarray
-    t_us: np.ndarray
-    state: np.ndarray
-    first_fault: np.ndarray
-    faults: np.ndarray
-    motion_flags: np.ndarray
-    pos_mm: np.ndarray          # firmware's (homed) position, (n, 2)
-    vel_mm_s: np.ndarray        # drive velocity actual (TPDO2), (n, 2)
-    target_mm_s: np.ndarray     # target sent in that tick, (n, 2)
-    force_n: np.ndarray         # (n, 3)
-    force_age_us: np.ndarray
-    statusword: np.ndarray      # (n, 2)
-    controlword: np.ndarray     # (n, 2) sent in that tick
-    drive_state: np.ndarray     # (n, 2) CiA 402 state as decoded by the firmware
-    homing_phase: np.ndarray    # (n, 2)
-    tick_gap_us: np.ndarray
-    enable_pin: np.ndarray      # DRIVE_ENABLE as the rig sees it at the end of the tick
-    true_pos_mm: np.ndarray     # emulator's exact axis position, (n, 2)
-    true_vel_mm_s: np.ndarray   # emulator's exact axis velocity, (n, 2)
-
-    def __len__(self):
-        return len(self.t_us)
-
-    @classmethod
-    def from_rows(cls, rows) -> "Tel":
-        a = np.array(rows, dtype=np.float64).reshape(-1, len(_COLS))
-        c = {n: a[:, i] for i, n in enumerate(_COLS)}
-
-        def i(n):
-            return c[n].astype(np.int64)
-
-        def two(x, y, f=np.float64):
-            return np.column_stack([c[x], c[y]]).astype(f)
-        return cls(tick=i("tick"), t_us=i("t_us"), state=i("state"), first_fault=i("first_fault"),
-                   faults=i("faults"), motion_flags=i("motion_flags"), pos_mm=two("pos_x", "pos_y"),
-                   vel_mm_s=two("vel_x", "vel_y"), target_mm_s=two("tgt_x", "tgt_y"),
-                   force_n=np.column_stack([c["fx"], c["fy"], c["fz"]]), force_age_us=i("force_age_us"),
-                   statusword=two("sw_x", "sw_y", np.int64), controlword=two("cw_x", "cw_y", np.int64),
-                   drive_state=two("ds_x", "ds_y", np.int64), homing_phase=two("hp_x", "hp_y", np.int64),
-                   tick_gap_us=i("tick_gap_us"), enable_pin=i("enable_pin"),
-                   true_pos_mm=two("true_x", "true_y"), true_vel_mm_s=two("true_vx", "true_vy"))
-
+# The per-tick record is pygard.hil.Telemetry (firmware telemetry, relay pin,
+# the emulator's true state); the tests call it Tel and add the stop check.
+class Tel(Telemetry):
     def tail(self, i: int) -> "Tel":
-        """The rows from ``i`` on."""
         return Tel(**{k: v[i:] for k, v in self.as_dict().items()})
-
-    def as_dict(self) -> dict:
-        return {k: getattr(self, k) for k in self.__dataclass_fields__}
-
-    def first(self, mask: np.ndarray) -> Optional[int]:
-        """Index of the first True in ``mask`` (None if none)."""
-        idx = np.flatnonzero(mask)
-        return int(idx[0]) if len(idx) else None
-
-    def fault_tick(self, name: str) -> Optional[int]:
-        """Row where fault ``name``'s bit first appears."""
-        return self.first((self.faults & FAULT_BIT[name]) != 0)
-
-    def any_fault_tick(self) -> Optional[int]:
-        return self.first(self.faults != 0)
 
     def stopped(self) -> np.ndarray:
         """Rows that show the protective stop on every channel: state PROTECTIVE_STOP,
@@ -139,66 +63,22 @@ class Tel:
 
 
 class HilDevice(EmulatedDevice):
-    """EmulatedDevice that records the extended per-tick telemetry of :class:`Tel`
-    and the RPDO1 frames that completed on the CAN wire."""
+    """EmulatedDevice with the CAN wire monitor on and the tests' short names."""
 
     def __init__(self, rig, controller=None, config=None):
-        self._rows: Optional[list] = None
-        self.wire_rpdo: list = []          # (t_us, node, controlword, target counts/s)
-        super().__init__(rig, controller, config)
-        rig.bus.add_monitor(self._on_wire)
-
-    # the base registers self._tick with rig.set_tick; this override adds a record
-    def _tick(self):
-        super()._tick()
-        if self._rows is not None:
-            self._rows.append(self._row())
-
-    def _row(self):
-        t = lib.gard_fw_telemetry(self.fw)
-        rig = self.rig
-        px, py = rig.position_mm()
-        vx, vy = rig.velocity_mm_s()
-        return (t.tick, t.time_us, t.state, t.first_fault, t.faults, t.motion_flags,
-                t.pos_mm[0], t.pos_mm[1], t.vel_mm_s[0], t.vel_mm_s[1],
-                t.target_mm_s[0], t.target_mm_s[1], t.force_n[0], t.force_n[1], t.force_n[2],
-                t.force_age_us, t.statusword[0], t.statusword[1], t.controlword[0], t.controlword[1],
-                t.drive_state[0], t.drive_state[1], t.homing_phase[0], t.homing_phase[1],
-                t.tick_gap_us, rig.gpio_read(PIN_DRIVE_ENABLE), px, py, vx, vy)
-
-    def _on_wire(self, t_us, can_id, data, sender):
-        if contract.COB_RPDO1 + 1 <= can_id <= contract.COB_RPDO1 + 2 and len(data) >= 6:
-            cw = int.from_bytes(data[0:2], "little")
-            tgt = int.from_bytes(data[2:6], "little", signed=True)
-            self.wire_rpdo.append((t_us, can_id - contract.COB_RPDO1, cw, tgt))
-
-    # -- recording ------------------------------------------------------------------
-    def start_recording(self) -> None:
-        self._rows = []
+        super().__init__(rig, controller, config, monitor_wire=True)
 
     def stop_recording(self) -> Tel:
-        rows, self._rows = self._rows or [], None
-        return Tel.from_rows(rows)
+        return Tel(**super().stop_recording().as_dict())
 
     def rec(self, seconds: float) -> Tel:
         """Run ``seconds`` of emulated time, recording every tick."""
-        self.start_recording()
-        try:
-            self.run_for(seconds)
-        finally:
-            tel = self.stop_recording()
-        return tel
+        return self.record(seconds)
 
     def rec_until(self, predicate: Callable, timeout_s: float, step_s: float = 0.005) -> Tel:
         """Run until ``predicate(self)``, recording every tick (raises on timeout)."""
-        self.start_recording()
-        try:
-            self.run_until(predicate, timeout_s, step_s)
-        finally:
-            tel = self.stop_recording()
-        return tel
+        return self.record_until(predicate, timeout_s, step_s)
 
-    # -- small helpers ----------------------------------------------------------------
     @property
     def now_us(self) -> int:
         return self.rig.now_us()
