@@ -185,6 +185,11 @@ class GardDevice:
         except canopen.SdoCommunicationError as e:
             raise GardTimeout(f"no SDO answer from node 0x{self.node_id:02X} for 0x{index:04X}:{sub} ({e})") from None
 
+    def _block_download(self, index: int, sub: int, data: bytes) -> None:
+        with self.node.sdo.open(index, sub, "wb", size=len(data), block_transfer=True,
+                                request_crc_support=True) as f:
+            f.write(data)
+
     def read(self, index: int, sub: int, fmt: str):
         data = self._sdo(self.node.sdo.upload, index, sub)
         return struct.unpack("<" + fmt, data)[0]
@@ -361,9 +366,12 @@ class GardDevice:
         return self.read(0x2200, LIMITS[name], "f")
 
     # -- maps ------------------------------------------------------------------------------
-    def upload_map(self, mrm: MotionRestrictionMap, data: Optional[bytes] = None, crc: Optional[int] = None) -> float:
+    def upload_map(self, mrm: MotionRestrictionMap, data: Optional[bytes] = None, crc: Optional[int] = None,
+                   block: bool = True) -> float:
         """Upload and commit a map; returns the transfer time in seconds. The
-        device keeps its old map on any error (bad CRC, malformed, too big)."""
+        device keeps its old map on any error (bad CRC, malformed, too big).
+        block: SDO block download (one acknowledgement per 127 segments, a
+        CRC-16 over the transfer), else segmented."""
         data = encode_map(mrm) if data is None else data
         self.wait_commit(raise_refused=False)  # an MCU takes one commit at a time
         self.write(0x2310, 1, "H", mrm.width)
@@ -372,7 +380,10 @@ class GardDevice:
         self.write(0x2310, 4, "f", mrm.origin_mm[0])
         self.write(0x2310, 5, "f", mrm.origin_mm[1])
         t0 = time.monotonic()
-        self._sdo(self.node.sdo.download, 0x2311, 0, data, True)
+        if block:
+            self._sdo(self._block_download, 0x2311, 0, data)
+        else:
+            self._sdo(self.node.sdo.download, 0x2311, 0, data, True)
         dt = time.monotonic() - t0
         self.write(0x2310, 6, "I", zlib.crc32(data) if crc is None else crc)
         self.write(0x2310, 7, "B", 1)

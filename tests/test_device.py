@@ -79,6 +79,21 @@ def test_upload_run_edit_fault_reset_round_trip(dev):
     dev.wait_state("ready", timeout_s=10)
 
 
+def test_block_and_segmented_uploads_give_the_same_map(dev):
+    """The map by SDO block download (the default: CRC-16 over the transfer, one
+    acknowledgement per 7 segments) and by segmented download: the same map,
+    and the drives keep running meanwhile (no fault)."""
+    dev.wait_state("ready", timeout_s=10)
+    m = workspace_map(E.shape("circle").mrm)
+    dev.upload_map(m, block=False)
+    seg = dev.map_info()
+    dev.upload_map(m)
+    blk = dev.map_info()
+    assert blk["crc"] == seg["crc"] == zlib.crc32(encode_map(m))
+    assert blk["generation"] == seg["generation"] + 1
+    assert dev.state == "ready" and dev.faults == []
+
+
 def test_platform_object_reports_the_boot(dev):
     assert dev.platform() == {"reset_cause": "power_on", "brown_out_level": None,
                               "readout_protection": None}

@@ -64,9 +64,20 @@ typedef struct gard_sdo_od {
 
 typedef enum gard_sdo_server_state {
     GARD_SDO_SERVER_IDLE = 0,
-    GARD_SDO_SERVER_DOWNLOAD, /* segmented download in progress */
-    GARD_SDO_SERVER_UPLOAD    /* segmented upload in progress   */
+    GARD_SDO_SERVER_DOWNLOAD,       /* segmented download in progress          */
+    GARD_SDO_SERVER_UPLOAD,         /* segmented upload in progress            */
+    GARD_SDO_SERVER_BLOCK_DOWNLOAD, /* block download: receiving a sub-block   */
+    GARD_SDO_SERVER_BLOCK_END       /* block download: waiting for the end     */
 } gard_sdo_server_state_t;
+
+/* Segments per sub-block the server asks for in a block download (1..127):
+ * one acknowledgement per 7 segments instead of one per segment. Not more:
+ * the PC's segments (0x610) outrank the controller's heartbeat (0x710), and
+ * the controller sends in request order (TXFP, so that RPDOs precede SYNC),
+ * so a heartbeat waiting behind a sub-block holds back the SYNC and RPDOs
+ * queued after it. 7 segments are 0.95 ms of bus; 127 (17 ms) starved the
+ * drives into DRIVE_COMM in the emulator. */
+#define GARD_SDO_BLOCK_SIZE 7u
 
 typedef struct gard_sdo_server {
     uint8_t node;
@@ -80,6 +91,10 @@ typedef struct gard_sdo_server {
     uint32_t total;     /* indicated / object size                       */
     uint32_t offset;    /* bytes transferred so far                      */
     uint8_t value[4];   /* fixed-size download being assembled           */
+    uint8_t seq;        /* block download: last segment received in order  */
+    uint8_t last_seen;  /* ... the segment flagged last has arrived        */
+    uint8_t crc_on;     /* ... the client sends a CRC at the end           */
+    uint16_t crc;       /* ... CRC-16 (CCITT) of the bytes so far           */
     uint64_t last_us;
     uint32_t aborts;    /* aborts sent (diagnostics)                     */
     uint32_t last_abort;

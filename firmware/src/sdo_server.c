@@ -1,4 +1,5 @@
-/* sdo_server.c - CiA 301 SDO server, expedited + segmented (gard_sdo_server.h). */
+/* sdo_server.c - CiA 301 SDO server: expedited, segmented and block download,
+ * expedited and segmented upload (gard_sdo_server.h). */
 #include "gard_sdo_server.h"
 
 #include <string.h>
@@ -47,7 +48,8 @@ static int32_t abort_to(gard_sdo_server_t *s, uint16_t index, uint8_t sub, uint3
                         gard_hal_can_frame_t *resp)
 {
     (void)gard_sdo_server_abort_frame(s, index, sub, code, resp);
-    if (s->state == GARD_SDO_SERVER_DOWNLOAD && s->domain) {
+    if ((s->state == GARD_SDO_SERVER_DOWNLOAD || s->state == GARD_SDO_SERVER_BLOCK_DOWNLOAD ||
+         s->state == GARD_SDO_SERVER_BLOCK_END) && s->domain) {
         /* tell a streamed object its transfer died (it discards the data) */
         (void)s->od.write(s->od.ctx, s->index, s->sub, s->offset, NULL, 0u, 0u, true);
     }
@@ -159,6 +161,149 @@ static int32_t download_segment(gard_sdo_server_t *s, const gard_hal_can_frame_t
     return 1;
 }
 
+/* ---- block download (CiA 301 7.2.4.3.9-14) ---------------------------------- */
+
+/* CRC-16/XMODEM (polynomial 0x1021, initial 0), the block transfer's CRC. */
+static uint16_t crc16(uint16_t crc, const uint8_t *p, uint32_t n)
+{
+    for (uint32_t i = 0u; i < n; i++) {
+        crc = (uint16_t)(crc ^ ((uint16_t)p[i] << 8));
+        for (uint32_t b = 0u; b < 8u; b++) {
+            const uint32_t shifted = (uint32_t)crc << 1;
+            crc = (uint16_t)((crc & 0x8000u) != 0u ? shifted ^ 0x1021u : shifted);
+        }
+    }
+    return crc;
+}
+
+/* Initiate {0xC0 | cc << 2 | s << 1, index, sub, size}: the size must be
+ * indicated (lengths are checked as for a segmented download). */
+static int32_t initiate_block_download(gard_sdo_server_t *s, const gard_hal_can_frame_t *req,
+                                       gard_hal_can_frame_t *resp)
+{
+    const uint8_t cmd = req->data[0];
+    const uint16_t index = gard_co_get_u16(&req->data[1]);
+    const uint8_t sub = req->data[3];
+    gard_sdo_info_t info;
+    uint32_t code;
+    memset(&info, 0, sizeof(info));
+    s->state = GARD_SDO_SERVER_IDLE;
+    if ((cmd & 0x01u) != 0u) { /* cs = 1 (end) outside a transfer */
+        return abort_to(s, index, sub, GARD_SDO_ABORT_COMMAND, resp);
+    }
+    code = s->od.info(s->od.ctx, index, sub, &info);
+    if (code != 0u) {
+        return abort_to(s, index, sub, code, resp);
+    }
+    if (info.writable == 0u) {
+        return abort_to(s, index, sub, GARD_SDO_ABORT_READ_ONLY, resp);
+    }
+    if ((cmd & 0x02u) == 0u) {
+        return abort_to(s, index, sub, GARD_SDO_ABORT_LENGTH, resp);
+    }
+    s->total = gard_co_get_u32(&req->data[4]);
+    if ((info.size != 0u && s->total != info.size) || s->total == 0u) {
+        return abort_to(s, index, sub, GARD_SDO_ABORT_LENGTH, resp);
+    }
+    s->domain = info.size == 0u;
+    if (s->domain) {
+        code = s->od.write(s->od.ctx, index, sub, 0u, NULL, 0u, s->total, false);
+        if (code != 0u) {
+            return abort_to(s, index, sub, code, resp);
+        }
+    }
+    s->index = index;
+    s->sub = sub;
+    s->offset = 0u;
+    s->seq = 0u;
+    s->last_seen = 0u;
+    s->crc_on = (uint8_t)((cmd >> 2) & 1u);
+    s->crc = 0u;
+    s->state = GARD_SDO_SERVER_BLOCK_DOWNLOAD;
+    frame_start(s, resp, 0xA4u, index, sub); /* scs 5, sc = 1: we check CRCs */
+    resp->data[4] = (uint8_t)GARD_SDO_BLOCK_SIZE;
+    return 1;
+}
+
+/* A segment {c << 7 | seqno, 7 bytes}. In order: its bytes (at most what is
+ * left of the indicated size) go to the object. Out of order: ignored; the
+ * acknowledgement at the sub-block's end tells the client where to resume. */
+static int32_t block_segment(gard_sdo_server_t *s, const gard_hal_can_frame_t *req,
+                             gard_hal_can_frame_t *resp)
+{
+    const uint8_t seqno = (uint8_t)(req->data[0] & 0x7Fu);
+    const bool last = (req->data[0] & 0x80u) != 0u;
+    if (seqno == 0u) {
+        return abort_to(s, s->index, s->sub, GARD_SDO_ABORT_COMMAND, resp);
+    }
+    if (seqno == (uint8_t)(s->seq + 1u) && s->last_seen == 0u) {
+        const uint32_t left = s->total - s->offset;
+        uint32_t code = 0u;
+        /* the segment with the indicated size's last byte, and only it, is flagged last */
+        if (left == 0u || last != (left <= 7u)) {
+            return abort_to(s, s->index, s->sub, GARD_SDO_ABORT_LENGTH, resp);
+        }
+        const uint32_t n = left < 7u ? left : 7u;
+        if (s->domain) {
+            code = s->od.write(s->od.ctx, s->index, s->sub, s->offset, &req->data[1], n,
+                               s->total, false);
+        } else {
+            memcpy(&s->value[s->offset], &req->data[1], n); /* total <= 4 (info.size) */
+        }
+        if (code != 0u) {
+            return abort_to(s, s->index, s->sub, code, resp);
+        }
+        s->crc = crc16(s->crc, &req->data[1], n);
+        s->offset += n;
+        s->seq = seqno;
+        s->last_seen = last ? 1u : 0u;
+    }
+    if (!last && seqno < (uint8_t)GARD_SDO_BLOCK_SIZE) {
+        return 0; /* no answer inside a sub-block */
+    }
+    frame_start(s, resp, 0xA2u, 0u, 0u); /* block ack: last good seqno, next block size */
+    resp->data[1] = s->seq;
+    resp->data[2] = (uint8_t)GARD_SDO_BLOCK_SIZE;
+    resp->data[3] = 0u;
+    if (s->last_seen != 0u) {
+        s->state = GARD_SDO_SERVER_BLOCK_END;
+    }
+    s->seq = 0u;
+    return 1;
+}
+
+/* End {0xC1 | n << 2, crc}: n bytes of the last segment carried no data. */
+static int32_t block_end(gard_sdo_server_t *s, const gard_hal_can_frame_t *req,
+                         gard_hal_can_frame_t *resp)
+{
+    const uint8_t cmd = req->data[0];
+    const uint32_t n = (uint32_t)(cmd >> 2) & 7u;
+    const uint32_t in_last = s->total % 7u == 0u ? 7u : s->total % 7u;
+    uint32_t code = 0u;
+    if ((cmd & 0xE3u) != 0xC1u) {
+        return abort_to(s, s->index, s->sub, GARD_SDO_ABORT_COMMAND, resp);
+    }
+    if (7u - n != in_last || s->offset != s->total) {
+        return abort_to(s, s->index, s->sub, GARD_SDO_ABORT_LENGTH, resp);
+    }
+    if (s->crc_on != 0u && gard_co_get_u16(&req->data[1]) != s->crc) {
+        return abort_to(s, s->index, s->sub, GARD_SDO_ABORT_CRC, resp);
+    }
+    if (s->domain) {
+        code = s->od.write(s->od.ctx, s->index, s->sub, s->total, &req->data[1], 0u, s->total,
+                           true);
+    } else {
+        code = s->od.write(s->od.ctx, s->index, s->sub, 0u, s->value, s->total, s->total, true);
+    }
+    if (code != 0u) {
+        return abort_to(s, s->index, s->sub, code, resp);
+    }
+    s->state = GARD_SDO_SERVER_IDLE;
+    frame_start(s, resp, 0xA1u, 0u, 0u);
+    resp->data[1] = resp->data[2] = resp->data[3] = 0u;
+    return 1;
+}
+
 static int32_t initiate_upload(gard_sdo_server_t *s, const gard_hal_can_frame_t *req,
                                gard_hal_can_frame_t *resp)
 {
@@ -232,6 +377,15 @@ static int32_t upload_segment(gard_sdo_server_t *s, const gard_hal_can_frame_t *
     return 1;
 }
 
+/* A new request replaces an unfinished download: the streamed object drops it. */
+static void drop_transfer(gard_sdo_server_t *s)
+{
+    if (s->state != GARD_SDO_SERVER_IDLE && s->state != GARD_SDO_SERVER_UPLOAD && s->domain) {
+        (void)s->od.write(s->od.ctx, s->index, s->sub, s->offset, NULL, 0u, 0u, true);
+    }
+    s->state = GARD_SDO_SERVER_IDLE;
+}
+
 int32_t gard_sdo_server_on_frame(gard_sdo_server_t *s, const gard_hal_can_frame_t *req,
                                  uint64_t now_us, gard_hal_can_frame_t *resp)
 {
@@ -246,29 +400,29 @@ int32_t gard_sdo_server_on_frame(gard_sdo_server_t *s, const gard_hal_can_frame_
     if (req->dlc < 8u) {
         return abort_to(s, 0u, 0u, GARD_SDO_ABORT_COMMAND, resp);
     }
+    if (s->state == GARD_SDO_SERVER_BLOCK_DOWNLOAD && req->data[0] != 0x80u) {
+        return block_segment(s, req, resp); /* every frame of a sub-block is a segment */
+    }
     ccs = (uint8_t)(req->data[0] >> 5);
+    if (s->state == GARD_SDO_SERVER_BLOCK_END && ccs == 6u) {
+        return block_end(s, req, resp);
+    }
     switch (ccs) {
     case 0u:
         return download_segment(s, req, resp);
     case 1u:
-        if (s->state == GARD_SDO_SERVER_DOWNLOAD && s->domain) {
-            (void)s->od.write(s->od.ctx, s->index, s->sub, s->offset, NULL, 0u, 0u, true);
-        }
-        s->state = GARD_SDO_SERVER_IDLE;
+        drop_transfer(s);
         return initiate_download(s, req, resp);
     case 2u:
-        if (s->state == GARD_SDO_SERVER_DOWNLOAD && s->domain) {
-            (void)s->od.write(s->od.ctx, s->index, s->sub, s->offset, NULL, 0u, 0u, true);
-        }
-        s->state = GARD_SDO_SERVER_IDLE;
+        drop_transfer(s);
         return initiate_upload(s, req, resp);
     case 3u:
         return upload_segment(s, req, resp);
+    case 6u:
+        drop_transfer(s);
+        return initiate_block_download(s, req, resp);
     case 4u: /* abort from the client: no response */
-        if (s->state == GARD_SDO_SERVER_DOWNLOAD && s->domain) {
-            (void)s->od.write(s->od.ctx, s->index, s->sub, s->offset, NULL, 0u, 0u, true);
-        }
-        s->state = GARD_SDO_SERVER_IDLE;
+        drop_transfer(s);
         return 0;
     default:
         return abort_to(s, gard_co_get_u16(&req->data[1]), req->data[3], GARD_SDO_ABORT_COMMAND,

@@ -193,6 +193,93 @@ static uint32_t download(uint16_t idx, uint8_t sub, const uint8_t *data, uint32_
     return 0u;
 }
 
+/* CRC-16/XMODEM, written out here independently of the server's. */
+static uint16_t test_crc16(const uint8_t *p, uint32_t n)
+{
+    uint16_t crc = 0u;
+    for (uint32_t i = 0u; i < n; i++) {
+        for (uint32_t b = 0u; b < 8u; b++) {
+            const uint32_t bit = ((uint32_t)(p[i] >> (7u - b)) & 1u) ^ ((uint32_t)crc >> 15);
+            crc = (uint16_t)(((uint32_t)crc << 1) ^ (bit != 0u ? 0x1021u : 0u));
+        }
+    }
+    return crc;
+}
+
+/* One frame to the server; returns its answers (0 inside a sub-block). */
+static int sdo_any(const uint8_t d[8])
+{
+    gard_hal_can_frame_t q;
+    uint8_t n = 0u;
+    memset(&q, 0, sizeof(q));
+    q.id = 0x610u;
+    q.dlc = 8u;
+    memcpy(q.data, d, 8u);
+    memset(&R, 0, sizeof(R));
+    CHECK_EQ(gard_fw_link_on_frame(&FW, &q, NOW(), &R, &n), 1);
+    FRAMES += 1 + (int)n;
+    return n;
+}
+
+/* Block download of data[len] to idx:sub as a CiA 301 client does it.
+ * drop_seq != 0: that segment of the first sub-block is lost once (the
+ * client resumes after the acknowledged one); crc_xor corrupts the CRC;
+ * end_n overrides the end frame's "bytes without data" (-1: right). Returns
+ * 0 or the abort code. */
+static uint32_t block_download(uint16_t idx, uint8_t sub, const uint8_t *data, uint32_t len,
+                               uint8_t drop_seq, uint16_t crc_xor, int end_n)
+{
+    uint8_t d[8] = {0xC6u, 0, 0, 0, 0, 0, 0, 0}; /* ccs 6, CRC supported, size indicated */
+    uint32_t off = 0u, blksize;
+    int dropped = 0;
+    gard_co_put_u16(&d[1], idx);
+    d[3] = sub;
+    gard_co_put_u32(&d[4], len);
+    CHECK_EQ(sdo_any(d), 1);
+    if (R.data[0] != 0xA4u) {
+        return abort_code();
+    }
+    CHECK_EQ(gard_co_get_u16(&R.data[1]), idx);
+    blksize = R.data[4];
+    CHECK(blksize >= 1u && blksize <= 127u);
+    while (off < len) {
+        const uint32_t start = off;
+        int answers = 0;
+        for (uint32_t seq = 1u; seq <= blksize && off < len; seq++) {
+            const uint32_t n = (len - off > 7u) ? 7u : len - off;
+            uint8_t sg[8] = {0};
+            sg[0] = (uint8_t)((off + n >= len ? 0x80u : 0u) | seq);
+            memcpy(&sg[1], data + off, n);
+            off += n;
+            if (seq == drop_seq && !dropped) {
+                dropped = 1; /* lost on the bus */
+                continue;
+            }
+            answers = sdo_any(sg);
+            if (answers != 0 && R.data[0] == 0x80u) {
+                return abort_code();
+            }
+        }
+        CHECK_EQ(answers, 1);
+        CHECK_EQ(R.data[0], 0xA2u);
+        blksize = R.data[2];
+        off = start + 7u * R.data[1]; /* resume after the acknowledged segment */
+        off = off > len ? len : off;
+    }
+    {
+        const uint32_t in_last = len % 7u == 0u ? 7u : len % 7u;
+        const uint32_t n_free = end_n >= 0 ? (uint32_t)end_n : 7u - in_last;
+        uint8_t e[8] = {0};
+        e[0] = (uint8_t)(0xC1u | (n_free << 2));
+        gard_co_put_u16(&e[1], (uint16_t)(test_crc16(data, len) ^ crc_xor));
+        CHECK_EQ(sdo_any(e), 1);
+        if (R.data[0] != 0xA1u) {
+            return abort_code();
+        }
+    }
+    return 0u;
+}
+
 /* Segmented upload into out[cap]; *len. Returns 0 or the abort code. */
 static uint32_t upload(uint16_t idx, uint8_t sub, uint8_t *out, uint32_t cap, uint32_t *len)
 {
@@ -420,6 +507,61 @@ static void test_map_upload_staged(void)
     CHECK_EQ(FW.state, GARD_FW_STATE_RUNNING);
 }
 
+/* The map upload by block download: every byte once, one acknowledgement
+ * per GARD_SDO_BLOCK_SIZE segments, a lost segment re-sent, CRC and length
+ * errors caught. */
+static void test_map_upload_block(void)
+{
+    static gard_map_t ref;
+    static uint16_t idx[82u * 69u];
+    static uint32_t pool[MAP_SLOTS * 32u];
+    size_t len;
+    uint32_t v = 0u;
+    int segmented, block;
+    setup();
+    len = encode_circle(100.0f);
+    FRAMES = 0;
+    CHECK_EQ(download(0x2311u, 0u, ENC, (uint32_t)len), 0u);
+    segmented = FRAMES;
+    FRAMES = 0;
+    CHECK_EQ(block_download(0x2311u, 0u, ENC, (uint32_t)len, 0u, 0u, -1), 0u);
+    block = FRAMES;
+    printf("  circle r=100 mm (%u bytes) into 0x2311: %d frames segmented, %d as a block "
+           "download (%.0f ms at 1 Mbit/s)\n", (unsigned)len, segmented, block,
+           (double)block * 0.135);
+    CHECK(block < segmented * 6 / 10);
+    CHECK_EQ(rd(0x2310u, 8u, &v), 0u);
+    CHECK_EQ(v, (uint32_t)len);
+    CHECK_EQ(wr(0x2310u, 1u, MAP_W, 2u), 0u);
+    CHECK_EQ(wr(0x2310u, 2u, MAP_H, 2u), 0u);
+    CHECK_EQ(wrf(0x2310u, 3u, MAP_RES), 0u);
+    CHECK_EQ(wr(0x2310u, 6u, gard_crc32(0u, ENC, len), 4u), 0u);
+    len = encode_circle(120.0f);
+    /* a segment lost on the bus: the acknowledgement makes the client resend */
+    CHECK_EQ(block_download(0x2311u, 0u, ENC, (uint32_t)len, 5u, 0u, -1), 0u);
+    CHECK_EQ(wr(0x2310u, 6u, gard_crc32(0u, ENC, len), 4u), 0u);
+    CHECK_EQ(wr(0x2310u, 7u, 1u, 1u), 0u);
+    circle_map(&ref, idx, sizeof(idx) / 2u, pool, sizeof(pool), 120.0f);
+    CHECK(maps_equal(&MAP, &ref));
+    /* CRC wrong: 0x05040004 and the staged data dropped */
+    CHECK_EQ(block_download(0x2311u, 0u, ENC, (uint32_t)len, 0u, 0x0100u, -1), 0x05040004u);
+    CHECK_EQ(rd(0x2310u, 8u, &v), 0u);
+    CHECK_EQ(v, 0u);
+    /* the end frame disagrees with the indicated size */
+    CHECK_EQ(block_download(0x2311u, 0u, ENC, (uint32_t)len, 0u, 0u,
+                            (int)(7u - (len % 7u == 0u ? 7u : len % 7u) + 1u) % 8),
+             0x06070010u);
+    /* a small object by block download, CRC checked: the heartbeat time */
+    {
+        const uint8_t hb[4] = {0x96u, 0x00u, 0u, 0u}; /* 150 ms (below the drives' 300) */
+        CHECK_EQ(block_download(0x1017u, 0u, hb, 2u, 0u, 0u, -1), 0u);
+        CHECK_EQ(rd(0x1017u, 0u, &v), 0u);
+        CHECK_EQ(v, 150u);
+        CHECK_EQ(block_download(0x1017u, 0u, hb, 4u, 0u, 0u, -1), 0x06070010u); /* 4 B to a U16 */
+    }
+    CHECK(maps_equal(&MAP, &ref)); /* nothing above touched the map */
+}
+
 static void test_corrupt_upload_keeps_map(void)
 {
     static gard_map_t ref;
@@ -513,11 +655,14 @@ static void test_abort_codes(void)
     CHECK_EQ(wr(0x2100u, 1u, 30u, 2u), 0x06070010u);          /* 2 bytes to a REAL32 */
     CHECK_EQ(rd(0x1003u, 1u, &v), 0x08000024u);               /* no error recorded */
     {
-        const uint8_t blk[8] = {0xC0u, 0x11u, 0x23u, 0, 0, 0, 0, 0};  /* block download */
+        const uint8_t blk[8] = {0xC0u, 0x11u, 0x23u, 0, 0, 0, 0, 0};  /* block download, no size */
+        const uint8_t bup[8] = {0xA0u, 0x11u, 0x23u, 0, 0, 0, 0, 0};  /* block upload */
         const uint8_t seg[8] = {0x00u, 0, 0, 0, 0, 0, 0, 0};          /* segment, no transfer */
         const uint8_t want[8] = {0x80u, 0x11u, 0x23u, 0x00u, 0x01u, 0x00u, 0x04u, 0x05u};
         CHECK_EQ(sdo(blk), 1);
-        CHECK(memcmp(R.data, want, 8u) == 0);
+        CHECK_EQ(abort_code(), 0x06070010u);
+        CHECK_EQ(sdo(bup), 1);
+        CHECK(memcmp(R.data, want, 8u) == 0);               /* 0x05040001: not implemented */
         CHECK_EQ(sdo(seg), 1);
         CHECK_EQ(abort_code(), 0x05040001u);
     }
@@ -1002,6 +1147,7 @@ int main(void)
     RUN(test_segmented_string);
     RUN(test_map_edit_staged);
     RUN(test_map_upload_staged);
+    RUN(test_map_upload_block);
     RUN(test_map_upload_circle);
     RUN(test_corrupt_upload_keeps_map);
     RUN(test_codec_pool_too_small);
