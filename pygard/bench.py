@@ -204,6 +204,7 @@ def target_figures(build_dir="build/stm32f405") -> dict:
         out.update({k: rep[k] for k in ("flash_bytes", "ram_bytes", "ccm_bytes", "ram_total_bytes",
                                          "tick_stack_bytes")})
         out["budget_ok"] = rep["ok"]
+        out["can_isr_code_instructions"] = rep["stack"].get("isr_code_instructions")
     smoke = root / build_dir / "target-smoke.txt"
     if smoke.exists():
         m = re.search(r"AAN soft boundary, (\d+) steps: (\d+) us in all, worst step (\d+) us", smoke.read_text())
@@ -217,6 +218,18 @@ def target_figures(build_dir="build/stm32f405") -> dict:
         if t:  # the device with absent CAN/ADCs (QEMU): every tick a stopped one
             out["tick_instructions_worst_stopped_smoke"] = int(t.group(1)) * 1000 / 8
     out.update(tick_cost_figures(root / build_dir))
+    isr = out.get("can_isr_code_instructions")
+    steady = out.get("tick_instructions", {}).get("running_aan_soft")
+    if isr and steady and "tick_instructions_worst_running_steady" in out:
+        # The bxCAN interrupts, which QEMU cannot run: one pass of each
+        # handler's code per frame (static length) plus 12 cycles of
+        # exception entry and exit, for a RUNNING tick's frames.
+        calls = steady["calls"]
+        per_tick = (calls["can_send"] * (isr["can_tx"] + 12)
+                    + calls["can_receive"] * (isr["can_rx0"] + 12))
+        out["can_isr_instructions_per_tick_bound"] = per_tick
+        out["cpu_instructions_per_ms_worst_running"] = out["tick_instructions_worst_running_steady"] + per_tick
+        out["cpu_fraction_worst_running_at_168mhz"] = out["cpu_instructions_per_ms_worst_running"] / 168e3
     out.setdefault("tick_instructions_worst", None)
     return out
 
@@ -249,7 +262,7 @@ def tick_cost_figures(build: "Path") -> dict:
         hal_max = sum(n * hal.get(k, 0) for k, n in calls.items())
         phases[m.group(1)] = {"ticks": int(m.group(2)), "firmware_median": int(m.group(3)),
                               "firmware_p99": int(m.group(4)), "firmware_max": int(m.group(5)),
-                              "hal_max": hal_max, "worst": int(m.group(5)) + hal_max}
+                              "hal_max": hal_max, "worst": int(m.group(5)) + hal_max, "calls": calls}
     if not phases:
         return out
     out["tick_instructions"] = phases

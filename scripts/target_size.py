@@ -330,6 +330,12 @@ def stack_report(elf: str, objdump: str, su_dirs: list[str], reserved: int) -> d
         b, p = worst(root, frames, edges, recursion)
         return {"bytes": b, "path": [f"{f} ({frames.get(f, 0)})" for f in p]}
 
+    def code_length(root: str) -> int:
+        """Instructions of a handler and everything it calls, each once: the
+        length of one pass with no loop taken twice (QEMU cannot run the
+        bxCAN handlers, so this is their cost per frame, statically)."""
+        return sum(len(insns[f]) for f in reachable(root, edges) if f in insns) if root in funcs else 0
+
     tick = tree(TICK_ROOT)
     levels = {"reset": tree("Reset_Handler"), "systick": tree("SysTick_Handler"),
               "can_tx": tree("CAN1_TX_IRQHandler"), "can_rx0": tree("CAN1_RX0_IRQHandler"),
@@ -346,6 +352,8 @@ def stack_report(elf: str, objdump: str, su_dirs: list[str], reserved: int) -> d
     return {
         "tick_stack_bytes": tick["bytes"],
         "tick_path": tick["path"],
+        "isr_code_instructions": {"can_tx": code_length("CAN1_TX_IRQHandler"),
+                                  "can_rx0": code_length("CAN1_RX0_IRQHandler")},
         "trees": {k: v["bytes"] for k, v in levels.items()},
         "reset_path": levels["reset"]["path"],
         "exception_frame_bytes": EXC_FRAME_FP,
