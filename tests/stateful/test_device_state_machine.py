@@ -1,5 +1,7 @@
 """Hypothesis RuleBasedStateMachine over the emulated device (firmware + rig):
-random mode changes, map edits, parameter writes, moves, faults and resets.
+random mode changes, map edits, parameter writes, moves, faults and resets,
+with the host port's configuration or the STM32 port's (EmulatedDevice.MCU_CONFIG:
+queued map work, one ADS1232 word per tick).
 Invariants after every rule: the state is a documented one; the handle never
 leaves the workspace soft limits; in PROTECTIVE_STOP and READY nothing moves
 (after the drives have had time to stop); no exception other than a
@@ -21,8 +23,8 @@ MODES = ["powered", "transparent", "aan_hard", "aan_soft", "guided"]
 
 
 class Device(RuleBasedStateMachine):
-    @initialize(seed=st.integers(0, 3))
-    def boot(self, seed):
+    @initialize(seed=st.integers(0, 3), mcu=st.booleans())
+    def boot(self, seed, mcu):
         s = E.shape("circle")
         self.mrm = s.mrm
         self.spring = SpringForceMap(self.mrm, 6.0, shift=1)
@@ -30,7 +32,7 @@ class Device(RuleBasedStateMachine):
                                                        workspace_min_mm=(5, 5), workspace_max_mm=(645, 545)),
                                spring=self.spring)
         self.rig = Rig(RigConfig(seed=seed))
-        self.dev = EmulatedDevice(self.rig, self.ctrl)
+        self.dev = EmulatedDevice(self.rig, self.ctrl, config=EmulatedDevice.MCU_CONFIG if mcu else None)
         self.dev.boot_and_home()
         self.start = s.start
         self.stopped_since = None
