@@ -43,7 +43,7 @@ def _cmd_device(a) -> int:
         if a.action == "status":
             print(json.dumps({"state": dev.state, "homed": dev.homed, "faults": dev.faults,
                               "map": dev.map_info(), "position_mm": list(dev.position_mm),
-                              "platform": dev.platform()}, indent=1))
+                              "platform": dev.platform(), "tick_timing": dev.tick_timing()}, indent=1))
         elif a.action == "home":
             dev.home()
             print(dev.wait_state("ready", "protective_stop", timeout_s=a.timeout))

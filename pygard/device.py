@@ -219,6 +219,18 @@ class GardDevice:
     def homed(self) -> bool:
         return bool(self.read(0x2000, 5, "B"))
 
+    def tick_timing(self, restart: bool = False) -> dict:
+        """Object 0x2002: ticks since boot, the last and the longest tick (µs,
+        the controller's own clock: real time on the MCU; 0 on the emulator,
+        whose virtual time stands still while C runs) and the longest gap
+        between ticks. restart=True zeroes both maxima after reading them."""
+        t = {"ticks": self.read(0x2002, 1, "I"), "last_duration_us": self.read(0x2002, 2, "I"),
+             "max_duration_us": self.read(0x2002, 3, "I"), "max_gap_us": self.read(0x2002, 4, "I")}
+        if restart:
+            self.write(0x2002, 3, "I", 0)
+            self.write(0x2002, 4, "I", 0)
+        return t
+
     RESET_CAUSES = ("unknown", "power_on", "pin", "brown_out", "software", "watchdog",
                     "window_watchdog", "low_power")
 

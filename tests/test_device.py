@@ -94,6 +94,19 @@ def test_block_and_segmented_uploads_give_the_same_map(dev):
     assert dev.state == "ready" and dev.faults == []
 
 
+def test_tick_timing_object(dev):
+    """0x2002: ticks counted at 1 kHz, the longest gap kept until the PC restarts it."""
+    t0 = dev.tick_timing(restart=True)
+    dev.record(0.2)
+    t1 = dev.tick_timing()
+    assert t1["ticks"] - t0["ticks"] >= 100       # 0.2 s of device time at 1 kHz, at least
+    assert 1000 <= t1["max_gap_us"] < 2500         # no tick missed meanwhile
+    assert t1["max_duration_us"] == 0              # virtual time stands still in C
+    with pytest.raises(GardDeviceError) as e:
+        dev.write(0x2002, 4, "I", 7)
+    assert e.value.abort_code == 0x06090030
+
+
 def test_platform_object_reports_the_boot(dev):
     assert dev.platform() == {"reset_cause": "power_on", "brown_out_level": None,
                               "readout_protection": None}

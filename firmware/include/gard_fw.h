@@ -158,6 +158,8 @@ typedef struct gard_fw {
     uint64_t sync_us;        /* tick time of the last SYNC sent (0: none)  */
     uint32_t tick_gap_us;
     uint32_t last_duration_us;
+    uint32_t max_duration_us;  /* since boot or the host's reset (0x2002:3) */
+    uint32_t max_gap_us;       /* ... (0x2002:4)                            */
     bool in_tick;
     uint32_t reentries;      /* refused re-entries of the tick            */
     uint32_t reentries_seen; /* value the supervisor last looked at       */

@@ -424,6 +424,15 @@ static uint32_t read_value(const gard_fw_t *fw, uint16_t index, uint8_t sub, uin
         default: v[0] = (uint8_t)highest_sub(index); break;
         }
         return A_OK;
+    case 0x2002u:
+        switch (sub) {
+        case 1u: gard_co_put_u32(v, fw->tick_count); break;
+        case 2u: gard_co_put_u32(v, fw->last_duration_us); break;
+        case 3u: gard_co_put_u32(v, fw->max_duration_us); break;
+        case 4u: gard_co_put_u32(v, fw->max_gap_us); break;
+        default: v[0] = (uint8_t)highest_sub(index); break;
+        }
+        return A_OK;
     case 0x2011u: v[0] = current_mode(fw); return A_OK;
     case 0x2012u:
         if (sub == 0u) { v[0] = 4u; } else { put_f(v, l->move[sub - 1u]); }
@@ -1132,6 +1141,16 @@ uint32_t gard_fw_od_write(void *ctx, uint16_t index, uint8_t sub, uint32_t offse
         l->tpdo_next_us[index - 0x1800u] = 0u;
         return A_OK;
     }
+    case 0x2002u: /* 0 restarts a maximum, e.g. before measuring a mode on the board */
+        if (gard_co_get_u32(data) != 0u) {
+            return GARD_SDO_ABORT_VALUE;
+        }
+        if (sub == 3u) {
+            fw->max_duration_us = 0u;
+        } else {
+            fw->max_gap_us = 0u;
+        }
+        return A_OK;
     case 0x2010u:
         return command(fw, data[0]);
     case 0x2011u:

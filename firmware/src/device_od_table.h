@@ -97,6 +97,11 @@ static const gard_od_entry_t gard_od_table[] = {
     {0x2001u, 1u, GARD_OD_U8, GARD_OD_RO}, /* Reset cause */
     {0x2001u, 2u, GARD_OD_U8, GARD_OD_RO}, /* Brown-out level */
     {0x2001u, 3u, GARD_OD_U8, GARD_OD_RO}, /* Read-out protection */
+    {0x2002u, 0u, GARD_OD_U8, GARD_OD_RO}, /* highest sub-index */
+    {0x2002u, 1u, GARD_OD_U32, GARD_OD_RO}, /* Ticks */
+    {0x2002u, 2u, GARD_OD_U32, GARD_OD_RO}, /* Last duration us */
+    {0x2002u, 3u, GARD_OD_U32, GARD_OD_RW}, /* Max duration us */
+    {0x2002u, 4u, GARD_OD_U32, GARD_OD_RW}, /* Max gap us */
     {0x2010u, 0u, GARD_OD_U8, GARD_OD_WO}, /* Command */
     {0x2011u, 0u, GARD_OD_U8, GARD_OD_RW}, /* Mode select */
     {0x2012u, 0u, GARD_OD_U8, GARD_OD_RO}, /* highest sub-index */

@@ -616,6 +616,7 @@ gard_fw_status_t gard_fw_tick(gard_fw_t *fw)
     h = fw->hal;
     now = h->now_us(h->ctx);
     fw->tick_gap_us = (fw->tick_count == 0u) ? 0u : gard_fw_elapsed_us(now, fw->last_tick_us);
+    fw->max_gap_us = fw->tick_gap_us > fw->max_gap_us ? fw->tick_gap_us : fw->max_gap_us;
     fw->last_tick_us = now;
     fw->tx_failed_this_tick = false;
 
@@ -695,6 +696,9 @@ gard_fw_status_t gard_fw_tick(gard_fw_t *fw)
     /* 7. telemetry, timing, watchdog */
     record(fw, now);
     fw->last_duration_us = gard_fw_elapsed_us(h->now_us(h->ctx), now);
+    if (fw->last_duration_us > fw->max_duration_us) {
+        fw->max_duration_us = fw->last_duration_us;
+    }
     fw->tick_count++;
     h->watchdog_kick(h->ctx);
     fw->in_tick = false;

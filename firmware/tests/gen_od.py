@@ -75,6 +75,8 @@ rec(0x2000, "Device status", [("State", U8, "ro", 0), ("First fault", U8, "ro", 
                               ("Last command result", I32, "ro", 0)])
 rec(0x2001, "Platform", [("Reset cause", U8, "ro", 0), ("Brown-out level", U8, "ro", 0xFF),
                          ("Read-out protection", U8, "ro", 0xFF)])
+rec(0x2002, "Tick timing", [("Ticks", U32, "ro", 0), ("Last duration us", U32, "ro", 0),
+                            ("Max duration us", U32, "rw", 0, 0, 0), ("Max gap us", U32, "rw", 0, 0, 0)])
 var(0x2010, "Command", U8, "wo", 0, 1, 5)
 var(0x2011, "Mode select", U8, "rw", 0, 0, 5)
 rec(0x2012, "Move to", [("Target x", R32, "rw", 0.0), ("Target y", R32, "rw", 0.0),

@@ -1118,6 +1118,26 @@ static void test_api_validation(void)
     CHECK_EQ(gard_sdo_server_on_frame(NULL, &R, 0u, &R), GARD_FW_EINVAL);
     CHECK_EQ(gard_sdo_server_init(&FW.link.sdo, 0u, 1u, NULL), GARD_FW_EINVAL);
     CHECK_EQ(gard_fw_attach_core(&FW, NULL, NULL, NULL, NULL, 0u), GARD_FW_OK);
+    /* 0x2002 tick timing: ticks counted, maxima kept until the host writes 0 */
+    {
+        uint32_t n0 = 0u, n1 = 0u, gap = 0u;
+        CHECK_EQ(rd(0x2002u, 1u, &n0), 0u);
+        tick();
+        tick();
+        CHECK_EQ(rd(0x2002u, 1u, &n1), 0u);
+        CHECK_EQ(n1, n0 + 2u);
+        CHECK_EQ(rd(0x2002u, 4u, &gap), 0u);
+        CHECK(gap >= 1000u);
+        CHECK_EQ(wr(0x2002u, 4u, 5u, 4u), 0x06090030u); /* only 0 */
+        CHECK_EQ(wr(0x2002u, 4u, 0u, 4u), 0u);
+        CHECK_EQ(rd(0x2002u, 4u, &gap), 0u);
+        CHECK_EQ(gap, 0u);
+        tick();
+        CHECK_EQ(rd(0x2002u, 4u, &gap), 0u);
+        CHECK_EQ(gap, 1000u);
+        CHECK_EQ(wr(0x2002u, 3u, 0u, 4u), 0u);
+        CHECK_EQ(wr(0x2002u, 1u, 0u, 4u), 0x06010002u); /* the count is read-only */
+    }
     /* 0x2001 platform: unknown until the port says, bad causes refused */
     {
         uint32_t v = 0u;
