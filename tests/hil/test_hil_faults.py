@@ -21,6 +21,7 @@ from hil_helpers import (CIA402, GARD_FW_OK, SOFT_MAX, assert_protective_stop,
                          assert_redetected_after_reset, assert_reset_recovers, assert_reset_refused,
                          assert_standstill, assert_stays_stopped, assert_within_soft_limits, boot)
 from pygard.errors import GardStateError
+from pygard.hil import EmulatedDevice
 
 TPDO1_X = contract.COB_TPDO1 + contract.NODE_X
 TPDO1_Y = contract.COB_TPDO1 + contract.NODE_Y
@@ -34,9 +35,11 @@ MOVE_SPEED = 100.0
 
 
 @pytest.fixture
-def moving(device_factory):
-    """Booted, homed, and 0.2 s into a 100 mm/s diagonal move from the pull-off point."""
-    dev = boot(device_factory(seed=1))
+def moving(device_factory, request):
+    """Booted, homed, and 0.2 s into a 100 mm/s diagonal move from the pull-off point.
+    Indirect parameter "mcu": the firmware configured as the STM32 port runs it."""
+    config = EmulatedDevice.MCU_CONFIG if getattr(request, "param", None) == "mcu" else None
+    dev = boot(device_factory(seed=1, config=config))
     dev.move_to(*MOVE_TO, speed_mm_s=MOVE_SPEED, wait=False)
     dev.run_for(0.2)
     assert dev.state == "running" and np.hypot(*dev.rig.velocity_mm_s()) > 0.9 * MOVE_SPEED
@@ -284,11 +287,13 @@ def test_driver_fault_persistent_reset_refused(moving):
     (lambda: AdcDisconnected("z"), "FORCE_STALE", 31.0),       # no sample for 30 ms
     (lambda: AdcDoutLow("x"), "FORCE_SENSOR", 14.0),          # DOUT still low after the 25th SCLK
 ], ids=["adc_stuck", "adc_saturated", "adc_disconnected", "adc_dout_low"])
+@pytest.mark.parametrize("moving", ["host", "mcu"], indirect=True)  # mcu: one ADC word a tick
 def test_adc_fault(moving, fault, name, detect_ms):
     dev = moving
     f = fault()
     tel, t = inject(dev, f, detect_ms / 1000.0 + 0.2)
-    assert_protective_stop(dev, tel, name, t, f"adc_{f.channel}_{f.kind}", max_detect_ms=detect_ms)
+    mcu = "_mcu" if dev.cfg.adc.words_per_poll == 1 else ""
+    assert_protective_stop(dev, tel, name, t, f"adc_{f.channel}_{f.kind}{mcu}", max_detect_ms=detect_ms)
     if f.kind == "disconnected":
         dev.run_for(0.1)
         assert "FORCE_SENSOR" in dev.fault_names     # and the driver's no-DRDY timeout names the chip

@@ -15,6 +15,7 @@ from pygard import experiments as E
 from pygard import maps, metrics
 from pygard.core import ControlParams, Controller, SpringForceMap, flag_names
 from pygard.errors import GardStateError
+from pygard.hil import EmulatedDevice
 
 
 def start_mode(dev, start, mode, patient=None):
@@ -197,7 +198,8 @@ def test_wall_sliding(device_factory):
 
 
 # --------------------------------------------------------------------------- AAN soft
-def test_aan_soft_spring_zone(device_factory):
+@pytest.mark.parametrize("config", ["host", "mcu"])
+def test_aan_soft_spring_zone(device_factory, config):
     """AAN soft boundary (Spring Force Map, 140 mm zone, k = 0.1 N/mm) around a horizontal band:
     a constant 6 N push out of the band; the end-effector enters the zone and settles where the
     spring equals the push (Hooke: 60 mm), inside the zone."""
@@ -207,7 +209,8 @@ def test_aan_soft_spring_zone(device_factory):
     spring = SpringForceMap(m, zone_mm, method="distance")
     ctrl = Controller(m, ControlParams(mass_kg=2.0, friction_mu=0.02, k_n_per_mm=k_n_mm, c_n_s_per_mm=0.02),
                       spring=spring)
-    dev = boot(device_factory(seed=1, controller=ctrl))
+    dev = boot(device_factory(seed=1, controller=ctrl,
+                              config=EmulatedDevice.MCU_CONFIG if config == "mcu" else None))
     start_mode(dev, (325.0, 275.0), "aan_soft", P.ConstantForce(0.0, push_n))
     tel = dev.rec(4.0)
     assert dev.state == "running" and not dev.fault_names
