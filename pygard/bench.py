@@ -180,6 +180,18 @@ def main(as_json: bool, quick: bool) -> int:
         print(f"HIL (firmware + 2 drives + 3 ADCs + patient, 1 kHz): {res['hil_realtime_factor']:.1f}x real time")
         for mode, per in res["step_ns"].items():
             print(f"  {mode:12s} " + "  ".join(f"{k}: {v['median']:.0f}/{v['p99']:.0f} ns" for k, v in per.items()))
+        t = res.get("target", {})
+        if t.get("available"):
+            print(f"STM32F405: flash {t['flash_bytes']} B, RAM {t['ram_total_bytes']} B, tick stack "
+                  f"{t['tick_stack_bytes']} B")
+            if t.get("tick_instructions_worst") is not None:
+                print(f"  worst tick {t['tick_instructions_worst']} instructions "
+                      f"({t['tick_instructions_worst_phase']}), worst RUNNING tick "
+                      f"{t.get('tick_instructions_worst_running_steady')}; worst RUNNING ms with the CAN "
+                      f"interrupts {t.get('cpu_instructions_per_ms_worst_running')} = "
+                      f"{100 * t.get('cpu_fraction_worst_running_at_168mhz', 0):.1f} % at 168 MHz, 1 CPI")
+        else:
+            print(f"STM32F405 figures: {t.get('why', 'not built')}")
     return 0
 
 
