@@ -219,6 +219,14 @@ static int cmp_u32(const void *a, const void *b)
     return (x > y) - (x < y);
 }
 
+/* No tick may come near the tick period: 84 000 firmware instructions are
+ * half a 1 ms tick at 168 MHz even at 2 cycles per instruction. A failure
+ * here is a tick that cannot run on the MCU (as the unbounded recovery
+ * search and the in-tick map commit were), not a speed target. */
+#define TICK_LIMIT_INSTR 84000u
+
+static int s_fail;
+
 static void phase_end(void)
 {
     phase_t *p = &s_phase;
@@ -233,6 +241,11 @@ static void phase_end(void)
         printf(" %s %u", k_kind[k], (unsigned)p->calls_max[k]);
     }
     printf("\n");
+    if (p->instr[p->n - 1u] > TICK_LIMIT_INSTR) {
+        printf("FAIL: a %s tick took %u instructions (limit %u)\n", p->name,
+               (unsigned)p->instr[p->n - 1u], (unsigned)TICK_LIMIT_INSTR);
+        s_fail++;
+    }
 }
 
 /* ---- the world between ticks ------------------------------------------- */
@@ -332,8 +345,6 @@ static void sdo_write_f(uint16_t index, uint8_t sub, float v)
 }
 
 /* ---- the phases --------------------------------------------------------- */
-
-static int s_fail;
 
 static void expect(int ok, const char *what)
 {
