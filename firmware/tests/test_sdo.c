@@ -100,6 +100,8 @@ static void setup_ready(void)
 static gard_hal_can_frame_t R; /* last response */
 static int FRAMES;             /* frames on the bus (requests + responses) */
 
+/* One request frame to the server; returns its answers (0 inside a block
+ * download's sub-block), *R the last one. */
 static int sdo(const uint8_t d[8])
 {
     gard_hal_can_frame_t q;
@@ -206,21 +208,6 @@ static uint16_t test_crc16(const uint8_t *p, uint32_t n)
     return crc;
 }
 
-/* One frame to the server; returns its answers (0 inside a sub-block). */
-static int sdo_any(const uint8_t d[8])
-{
-    gard_hal_can_frame_t q;
-    uint8_t n = 0u;
-    memset(&q, 0, sizeof(q));
-    q.id = 0x610u;
-    q.dlc = 8u;
-    memcpy(q.data, d, 8u);
-    memset(&R, 0, sizeof(R));
-    CHECK_EQ(gard_fw_link_on_frame(&FW, &q, NOW(), &R, &n), 1);
-    FRAMES += 1 + (int)n;
-    return n;
-}
-
 /* Block download of data[len] to idx:sub as a CiA 301 client does it.
  * drop_seq != 0: that segment of the first sub-block is lost once (the
  * client resumes after the acknowledged one); crc_xor corrupts the CRC;
@@ -235,7 +222,7 @@ static uint32_t block_download(uint16_t idx, uint8_t sub, const uint8_t *data, u
     gard_co_put_u16(&d[1], idx);
     d[3] = sub;
     gard_co_put_u32(&d[4], len);
-    CHECK_EQ(sdo_any(d), 1);
+    CHECK_EQ(sdo(d), 1);
     if (R.data[0] != 0xA4u) {
         return abort_code();
     }
@@ -255,7 +242,7 @@ static uint32_t block_download(uint16_t idx, uint8_t sub, const uint8_t *data, u
                 dropped = 1; /* lost on the bus */
                 continue;
             }
-            answers = sdo_any(sg);
+            answers = sdo(sg);
             if (answers != 0 && R.data[0] == 0x80u) {
                 return abort_code();
             }
@@ -272,7 +259,7 @@ static uint32_t block_download(uint16_t idx, uint8_t sub, const uint8_t *data, u
         uint8_t e[8] = {0};
         e[0] = (uint8_t)(0xC1u | (n_free << 2));
         gard_co_put_u16(&e[1], (uint16_t)(test_crc16(data, len) ^ crc_xor));
-        CHECK_EQ(sdo_any(e), 1);
+        CHECK_EQ(sdo(e), 1);
         if (R.data[0] != 0xA1u) {
             return abort_code();
         }
