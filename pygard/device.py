@@ -425,31 +425,33 @@ class GardDevice:
                 "res_mm": self.read(0x2300, 3, "f"), "crc": self.read(0x2300, 6, "I"),
                 "generation": self.read(0x2300, 7, "I")}
 
-    EDIT_DONE, EDIT_PENDING, EDIT_NO_MEMORY = 0, 1, 2  # 0x2320:8
+    EDIT_DONE, EDIT_PENDING = 0, 1  # 0x2320:8; any other value is the abort code of a refused edit
 
     def edit_status(self) -> int:
         """0x2320:8: 0 applied (or none), 1 queued (an MCU paints edits in its
-        main loop), 2 refused for lack of tile memory (map unchanged)."""
-        return self.read(0x2320, 8, "B")
+        main loop), else the SDO abort code the edit ended in (map unchanged)."""
+        return self.read(0x2320, 8, "I")
 
-    def wait_edit(self, timeout_s: float = 2.0) -> None:
-        """Block until the last edit is in the map; GardDeviceError if the
-        device refused it (no room) or did not finish within timeout_s."""
+    def wait_edit(self, timeout_s: float = 2.0, raise_refused: bool = True) -> None:
+        """Block while the last edit is queued; GardDeviceError with its abort
+        code if the device refused it (e.g. 0x05040005: no room in the tile
+        pool), or if it did not finish within timeout_s."""
         t_end = time.monotonic() + timeout_s
         while True:
             st = self.edit_status()
-            if st == self.EDIT_DONE:
-                return
-            if st == self.EDIT_NO_MEMORY:
-                raise GardDeviceError("map edit refused: the device's tile pool cannot hold it "
-                                      "(map unchanged)")
+            if st != self.EDIT_PENDING:
+                break
             if time.monotonic() > t_end:
                 raise GardDeviceError(f"map edit still queued after {timeout_s} s")
             time.sleep(0.002)
+        if st != self.EDIT_DONE and raise_refused:
+            raise GardDeviceError(f"device refused the map edit: {ABORTS.get(st, 'abort')} (0x{st:08X}); "
+                                  "map unchanged", abort_code=st)
 
     def _edit(self, shape: int, permitted: bool, p, wait: bool = True) -> None:
-        # A device that queues edits (the MCU) takes one at a time.
-        self.wait_edit()
+        # A device that queues edits (the MCU) takes one at a time; an earlier
+        # refusal was reported to the call that made that edit.
+        self.wait_edit(raise_refused=False)
         self.write(0x2320, 1, "B", shape)
         self.write(0x2320, 2, "B", int(bool(permitted)))
         for i, v in enumerate(p):
@@ -466,7 +468,7 @@ class GardDevice:
 
     def edit_polyline(self, points_mm, width_mm: float, permitted: bool = True) -> None:
         pts = np.asarray(points_mm, dtype="<f4").reshape(-1, 2)
-        self.wait_edit()  # 0x2321 is the queued edit's until it is painted
+        self.wait_edit(raise_refused=False)  # 0x2321 is the queued edit's until it is painted
         self._sdo(self.node.sdo.download, 0x2321, 0, pts.tobytes(), len(pts) * 8 > 4)
         self._edit(3, permitted, (0.0, 0.0, width_mm, 0.0))
 

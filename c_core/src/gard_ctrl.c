@@ -154,6 +154,7 @@ void gard_ctrl_reset(gard_ctrl_t *c)
     c->vlp_dir[1] = c->dir[1];
     c->vlp_mm[0] = c->vlp_mm[1] = 0.0f;
     c->search = (gard_ievc_search_t){0};
+    c->vlp_search = (gard_ievc_search_t){0};
 }
 
 gard_status_t gard_ctrl_set_mode(gard_ctrl_t *c, uint32_t mode, const float pos_mm[2])
@@ -177,6 +178,7 @@ gard_status_t gard_ctrl_set_mode(gard_ctrl_t *c, uint32_t mode, const float pos_
     c->vlp_mm[0] = pos_mm[0];
     c->vlp_mm[1] = pos_mm[1];
     c->search = (gard_ievc_search_t){0};
+    c->vlp_search = (gard_ievc_search_t){0};
     return GARD_OK;
 }
 
@@ -248,7 +250,10 @@ static void march(const gard_ctrl_t *c, const float q[2], float dir[2], float v[
     float want[2] = {speed * dir[0], speed * dir[1]};
     uint32_t f = 0;
     (void)gard_ievc_step_search(&ip, c->rings, c->map, &view, q, want, v, &f, search);
-    if (speed > 0.0f && (f & (GARD_FLAG_BLOCKED | GARD_FLAG_LOST)) != 0u) {
+    /* reverse at a dead end, not while a recovery search is still going on
+     * (that would spend its budget twice and report a reversal) */
+    if (speed > 0.0f && (f & (GARD_FLAG_BLOCKED | GARD_FLAG_LOST)) != 0u &&
+        (f & GARD_FLAG_SEARCHING) == 0u) {
         dir[0] = -dir[0];
         dir[1] = -dir[1];
         want[0] = -want[0];
@@ -341,7 +346,7 @@ gard_status_t gard_ctrl_step(gard_ctrl_t *c, const gard_ctrl_input_t *in,
             flags |= GARD_FLAG_VLP_WAITING;
         } else {
             float vv[2];
-            march(c, vlp, vlp_dir, vv, &flags, NULL);
+            march(c, vlp, vlp_dir, vv, &flags, &c->vlp_search);
             vlp[0] += vv[0] * dt;
             vlp[1] += vv[1] * dt;
         }

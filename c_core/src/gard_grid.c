@@ -127,6 +127,7 @@ gard_status_t gard_grid_clear(gard_grid_t *g, uint32_t fill)
         g->index[i] = (uint16_t)(GARD_GRID_UNIFORM | fill);
     }
     rebuild_free_list(g);
+    g->gen++;
     return GARD_OK;
 }
 
@@ -420,6 +421,7 @@ gard_status_t gard_grid_paint(gard_grid_t *g, gard_grid_shape_at_fn shape_at,
             paint_apply(g, &s, value, box);
         }
     }
+    g->gen++;
     if (bbox != NULL) {
         if (box[0] > box[2]) {
             box[0] = box[1] = box[2] = box[3] = 0;
@@ -501,6 +503,7 @@ gard_status_t gard_grid_load_bits(gard_grid_t *g, const uint8_t *rows, size_t st
             }
         }
     }
+    g->gen++;
     return GARD_OK;
 }
 
@@ -560,23 +563,32 @@ gard_status_t gard_grid_write_tile8(gard_grid_t *g, uint32_t tx, uint32_t ty,
             }
         }
     }
+    /* Readers may preempt this (the tick reads the spring field while the
+     * main loop writes it): a new slot is filled before its index entry is
+     * published, a slot is freed only after its entry was replaced. A slot
+     * rewritten in place shows each cell old or new. */
     if (uniform) {
-        if (*e < GARD_GRID_UNIFORM) {
-            slot_release(g, *e);
-        }
+        const uint16_t old_e = *e;
         *e = (uint16_t)(GARD_GRID_UNIFORM | cells[0]);
+        if (old_e < GARD_GRID_UNIFORM) {
+            slot_release(g, old_e);
+        }
+        g->gen++;
         return GARD_OK;
     }
-    if (*e >= GARD_GRID_UNIFORM) {
+    uint16_t slot = *e;
+    if (slot >= GARD_GRID_UNIFORM) {
         if (g->used >= g->slots) {
             return GARD_ENOMEM;
         }
-        *e = slot_take(g);
+        slot = slot_take(g);
     }
-    uint8_t *t = slot_ptr(g, *e);
+    uint8_t *t = slot_ptr(g, slot);
     for (uint32_t r = 0; r < GARD_TILE; r++) {
         memcpy(t + (r << GARD_TILE_SHIFT), cells + (size_t)r * stride, GARD_TILE);
     }
+    *e = slot;
+    g->gen++;
     return GARD_OK;
 }
 
@@ -589,10 +601,12 @@ gard_status_t gard_grid_fill_tile(gard_grid_t *g, uint32_t tx, uint32_t ty, uint
         return GARD_ERANGE;
     }
     uint16_t *e = &g->index[ty * g->tiles_x + tx];
-    if (*e < GARD_GRID_UNIFORM) {
-        slot_release(g, *e);
+    const uint16_t old_e = *e;
+    *e = (uint16_t)(GARD_GRID_UNIFORM | value); /* published before the slot is freed */
+    if (old_e < GARD_GRID_UNIFORM) {
+        slot_release(g, old_e);
     }
-    *e = (uint16_t)(GARD_GRID_UNIFORM | value);
+    g->gen++;
     return GARD_OK;
 }
 

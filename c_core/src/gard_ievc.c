@@ -345,23 +345,31 @@ static int none_permitted_near(const gard_view_t *view, int32_t cx, int32_t cy, 
 }
 
 /* Recovery: the nearest ring that holds a permitted cell, smallest first,
- * and on it the point best aligned with V. With a search state, at most
- * GARD_IEVC_RECOVERY_POINTS ring points per call: a search that runs out
- * (inside a ring or between rings) resumes at the next call for the same
- * cell, and a find makes the next search start one ring inside it (the
- * handle closes in at a fraction of a cell per step). Returns the ring of
- * the find with *k its index in rings->points, 0 when searching on, -1 when
- * nothing is permitted within r_max. */
-static int32_t recover(const gard_ring_cache_t *rings, const gard_view_t *view, int32_t cx,
-                       int32_t cy, float vx, float vy, gard_ievc_search_t *search, uint32_t *k)
+ * and on it the point best aligned with V, around origin (*ox, *oy) (in:
+ * the handle's cell). With a search state, at most GARD_IEVC_RECOVERY_POINTS
+ * ring points per call: a search that runs out (inside a ring or between
+ * rings) resumes at the next call around the same origin while the handle
+ * stays within 2 cells of it; a find makes the next search start one ring
+ * inside it, unless the view's grid changed since. Returns the ring of the
+ * find with *k its index in rings->points and *ox, *oy its origin, 0 when
+ * searching on, -1 when nothing is permitted within r_max. */
+static int32_t recover(const gard_ring_cache_t *rings, const gard_view_t *view, int32_t *ox,
+                       int32_t *oy, float vx, float vy, gard_ievc_search_t *search, uint32_t *k)
 {
+    const int32_t cx = *ox, cy = *oy;
     uint32_t r0 = rings->r_min;
     uint32_t i0 = 0u;
     int32_t best = -1;
     float best_dot = -INFINITY;
     uint32_t budget = search != NULL ? GARD_IEVC_RECOVERY_POINTS : UINT32_MAX;
     if (search != NULL) {
-        if (search->next_r != 0u && search->cx == cx && search->cy == cy) {
+        const int32_t ddx = cx - search->cx, ddy = cy - search->cy;
+        if (search->found_r != 0u && search->gen != view->grid->gen) {
+            search->found_r = 0u; /* the map changed: something may be nearer now */
+        }
+        if (search->next_r != 0u && ddx >= -2 && ddx <= 2 && ddy >= -2 && ddy <= 2) {
+            *ox = search->cx;
+            *oy = search->cy;
             r0 = search->next_r;
             i0 = search->next_i;
             best = search->best;
@@ -372,7 +380,7 @@ static int32_t recover(const gard_ring_cache_t *rings, const gard_view_t *view, 
         search->next_r = 0u;
     }
     if (r0 == rings->r_min && i0 == 0u &&
-        none_permitted_near(view, cx, cy, (int32_t)rings->r_max)) {
+        none_permitted_near(view, *ox, *oy, (int32_t)rings->r_max)) {
         r0 = rings->r_max + 1u;
     }
     for (uint32_t rr = r0; rr <= rings->r_max; rr++) {
@@ -380,11 +388,11 @@ static int32_t recover(const gard_ring_cache_t *rings, const gard_view_t *view, 
         const uint32_t rn = rings->start[rr - rings->r_min + 1u] - s0;
         const uint32_t i1 = rn - i0 > budget ? i0 + budget : rn;
         budget -= i1 - i0;
-        scan_range(rings->points + s0, i0, i1, view, cx, cy, vx, vy, &best, &best_dot);
+        scan_range(rings->points + s0, i0, i1, view, *ox, *oy, vx, vy, &best, &best_dot);
         if (search != NULL && (i1 < rn || (best < 0 && budget == 0u && rr < rings->r_max))) {
             /* out of points: this ring's rest (or the next ring) next call */
-            search->cx = cx;
-            search->cy = cy;
+            search->cx = *ox;
+            search->cy = *oy;
             search->next_r = i1 < rn ? rr : rr + 1u;
             search->next_i = i1 < rn ? i1 : 0u;
             search->best = i1 < rn ? best : -1;
@@ -394,6 +402,7 @@ static int32_t recover(const gard_ring_cache_t *rings, const gard_view_t *view, 
         if (best >= 0) {
             if (search != NULL) {
                 search->found_r = rr;
+                search->gen = view->grid->gen;
             }
             *k = s0 + (uint32_t)best;
             return (int32_t)rr;
@@ -404,6 +413,7 @@ static int32_t recover(const gard_ring_cache_t *rings, const gard_view_t *view, 
     }
     if (search != NULL) {
         search->found_r = 0u;
+        search->has_dir = 0u;
     }
     return -1;
 }
@@ -468,6 +478,7 @@ gard_status_t gard_ievc_step_search(const gard_ievc_params_t *params,
         if (search != NULL) {
             search->next_r = 0u; /* candidates again: a later recovery starts afresh */
             search->found_r = 0u;
+            search->has_dir = 0u;
         }
         int band = 0;
         int open = 0;
@@ -523,19 +534,25 @@ gard_status_t gard_ievc_step_search(const gard_ievc_params_t *params,
         if (search != NULL) {
             search->next_r = 0u;
             search->found_r = 0u;
+            search->has_dir = 0u;
         }
         *flags |= f | GARD_FLAG_BLOCKED;
         return GARD_OK;
     }
     uint32_t k = 0u;
-    const int32_t rr = recover(rings, view, cx, cy, vx, vy, search, &k);
+    int32_t ox = cx;
+    int32_t oy = cy;
+    const int32_t rr = recover(rings, view, &ox, &oy, vx, vy, search, &k);
     if (rr > 0) {
-        aim(GARD_IEVC_SUBCELL, &rings->points[k], cx, cy, fx, fy, &dx, &dy);
+        /* from the exact position to the absolute cell found (the search's
+         * origin may be a neighbour of the current cell) */
+        aim(GARD_IEVC_SUBCELL, &rings->points[k], ox, oy, fx, fy, &dx, &dy);
         if (search != NULL) {
             search->dir[0] = dx;
             search->dir[1] = dy;
+            search->has_dir = 1u;
         }
-    } else if (rr == 0 && search != NULL && search->found_r != 0u) {
+    } else if (rr == 0 && search != NULL && search->has_dir != 0u) {
         /* searching on: keep to the last find's direction meanwhile (the
          * handle has moved a fraction of a cell since) */
         dx = search->dir[0];

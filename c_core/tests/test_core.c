@@ -239,6 +239,49 @@ static void test_ievc_bounded_recovery(void)
         CHECK(flags & GARD_FLAG_RECOVERING);
         CHECK(out[0] == ref[0] && out[1] == ref[1]);
     }
+    /* A held handle jitters between two cells: the search keeps its origin
+     * and still ends (before: it restarted at every change of cell). */
+    {
+        const float p0[2] = {30.0f, 24.0f};
+        const float p1[2] = {30.26f, 24.0f}; /* the next cell over */
+        search = (gard_ievc_search_t){0};
+        calls = 0;
+        do {
+            flags = 0;
+            CHECK(gard_ievc_step_search(&prm, &rc, &m, &view, (calls & 1) ? p1 : p0, v, out,
+                                        &flags, &search) == GARD_OK);
+            calls++;
+        } while (!(flags & GARD_FLAG_RECOVERING) && calls < 200);
+        CHECK(calls < 40);
+        CHECK(out[1] < 0.0f); /* toward the band below */
+    }
+    /* After a find, the map gets a permitted spot nearer than the band: the
+     * search starts from the smallest ring again and turns to it, as the
+     * unbounded search does. */
+    {
+        float near_ref[2];
+        search = (gard_ievc_search_t){0};
+        calls = 0;
+        do {
+            flags = 0;
+            (void)gard_ievc_step_search(&prm, &rc, &m, &view, far, v, out, &flags, &search);
+            calls++;
+        } while (!(flags & GARD_FLAG_RECOVERING) && calls < 100);
+        CHECK(out[1] < 0.0f);
+        CHECK(gard_map_disc(&m, 30.0f, 25.2f, 0.3f, 1u, NULL) == GARD_OK); /* 1.2 mm above */
+        flags = 0;
+        CHECK(gard_ievc_step(&prm, &rc, &m, &view, far, v, near_ref, &flags) == GARD_OK);
+        CHECK(near_ref[1] > 0.0f);
+        for (calls = 0; calls < 100; calls++) {
+            flags = 0;
+            (void)gard_ievc_step_search(&prm, &rc, &m, &view, far, v, out, &flags, &search);
+            if ((flags & GARD_FLAG_RECOVERING) && !(flags & GARD_FLAG_SEARCHING)) {
+                break;
+            }
+        }
+        CHECK(out[0] == near_ref[0] && out[1] == near_ref[1]);
+        CHECK(gard_map_disc(&m, 30.0f, 25.2f, 0.3f, 0u, NULL) == GARD_OK); /* as before */
+    }
     /* Nothing permitted in the tiles around: LOST at once, from the index. */
     const float empty[2] = {30.0f, 45.0f};
     search = (gard_ievc_search_t){0};
@@ -420,6 +463,29 @@ static void test_ctrl(void)
     CHECK(max_dev <= 0.5f + 0.1f); /* at most 0.1 mm outside the 1 mm band, at the reversal */
     CHECK(max_x > 55.0f); /* reached the far end, and turned back */
     CHECK(plant.pos_mm[0] < max_x);
+    /* Powered, the handle 3 mm off the band: the recovery search takes
+     * several steps; while it goes on the path does not reverse (before:
+     * the BLOCKED of an unfinished search read as a dead end). */
+    {
+        gard_ctrl_t r;
+        const float off[2] = {30.0f, 24.0f};
+        gard_ctrl_input_t ri = {{off[0], off[1]}, {0.0f, 0.0f}, {0.0f, 0.0f}, 0.001f};
+        gard_ctrl_output_t ro;
+        int searching = 0, recovering = 0;
+        CHECK(gard_ctrl_init(&r, &p, &m, NULL, &rc) == GARD_OK);
+        CHECK(gard_ctrl_set_mode(&r, GARD_MODE_POWERED, off) == GARD_OK);
+        for (int i = 0; i < 60 && !recovering; i++) {
+            CHECK(gard_ctrl_step(&r, &ri, &ro) == GARD_OK);
+            if (ro.flags & GARD_FLAG_SEARCHING) {
+                searching++;
+                CHECK(!(ro.flags & GARD_FLAG_REVERSED));
+            }
+            recovering = (ro.flags & GARD_FLAG_RECOVERING) != 0u;
+        }
+        CHECK(searching >= 2);
+        CHECK(recovering);
+        CHECK(ro.v_mm_s[1] < 0.0f); /* toward the band */
+    }
     /* Garbage input: EINVAL, finite output within limits, state unchanged. */
     const gard_ctrl_t saved = c;
     gard_ctrl_input_t in = {{NAN, 1.0f}, {0.0f, 0.0f}, {1e30f, -1e30f}, 0.001f};

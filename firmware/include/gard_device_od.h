@@ -36,11 +36,11 @@ extern "C" {
 #define GARD_FW_LINK_EVENT_MS 10u
 #define GARD_FW_LINK_MAX_EMCY_PER_TICK 4u
 
-/* 0x2320:8, the last map edit (docs/device-od.md, "Map edits at run time") */
-#define GARD_FW_EDIT_DONE 0u    /* applied (or none yet) */
-#define GARD_FW_EDIT_PENDING 1u /* queued; the main loop paints it within ms */
-#define GARD_FW_EDIT_NO_MEMORY 2u /* refused: the tile pool cannot hold it, map unchanged */
-/* 0x2310:10, the last upload commit: 0 done, 1 queued, else its SDO abort code */
+/* 0x2320:8 / 0x2310:10, the last map edit / upload commit (docs/device-od.md):
+ * 0 done (or none), 1 queued for the main loop, else the SDO abort code the
+ * request would have answered (the map then unchanged). */
+#define GARD_FW_EDIT_DONE 0u
+#define GARD_FW_EDIT_PENDING 1u
 #define GARD_FW_COMMIT_PENDING 1u
 
 typedef struct gard_fw_link {
@@ -76,12 +76,14 @@ typedef struct gard_fw_link {
     float up_res, up_origin[2];
     uint32_t up_crc;
     uint32_t map_crc, map_gen;
-    uint32_t commit_status; /* 0x2310:10: 0 done (or none), GARD_FW_COMMIT_PENDING, else the abort code */
-    bool commit_pending;    /* cfg.spring_staged: queued for the main loop */
+    volatile uint32_t commit_status; /* 0x2310:10: 0, GARD_FW_COMMIT_PENDING or an abort code */
+    volatile bool commit_pending;    /* cfg.spring_staged: queued for the main loop */
     /* map edit */
     uint8_t edit_shape, edit_value;
-    uint8_t edit_status;   /* 0x2320:8: GARD_FW_EDIT_* */
-    bool edit_pending;     /* cfg.spring_staged: queued for the main loop, which paints it */
+    /* Shared by the tick (sets pending) and the main loop (clears it after
+     * the status): volatile, so the compiler keeps the order of the stores. */
+    volatile uint32_t edit_status; /* 0x2320:8: 0, GARD_FW_EDIT_PENDING or an abort code */
+    volatile bool edit_pending;    /* cfg.spring_staged: queued, the main loop paints it */
     float edit_p[4];
     float poly[2u * GARD_FW_LINK_POLY_MAX];
     uint32_t poly_bytes;

@@ -111,6 +111,10 @@ gard_fw_status_t gard_sdo_server_init(gard_sdo_server_t *s, uint8_t node, uint32
 int32_t gard_sdo_server_on_frame(gard_sdo_server_t *s, const gard_hal_can_frame_t *req,
                                  uint64_t now_us, gard_hal_can_frame_t *resp);
 
+/* Back to idle without an answer (NMT reset): an unfinished download is
+ * dropped as on an abort (a streamed object discards its data). */
+void gard_sdo_server_reset(gard_sdo_server_t *s);
+
 /* Time out a stalled segmented transfer: 1 and *resp = abort frame, else 0. */
 int32_t gard_sdo_server_poll(gard_sdo_server_t *s, uint64_t now_us, gard_hal_can_frame_t *resp);
 

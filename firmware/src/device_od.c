@@ -492,7 +492,7 @@ static uint32_t read_value(const gard_fw_t *fw, uint16_t index, uint8_t sub, uin
         if (sub == 0u) { v[0] = 8u; }
         else if (sub == 1u) { v[0] = l->edit_shape; }
         else if (sub == 2u) { v[0] = l->edit_value; }
-        else if (sub == 8u) { v[0] = l->edit_status; }
+        else if (sub == 8u) { gard_co_put_u32(v, l->edit_status); }
         else { put_f(v, l->edit_p[sub - 3u]); }
         return A_OK;
     case 0x2400u:
@@ -666,8 +666,8 @@ static uint32_t write_param(gard_fw_t *fw, uint8_t sub, const uint8_t *d)
     case 15u: {
         float zone = (l->field != NULL) ? l->field->zone_mm : 0.0f;
         uint32_t method = (l->field != NULL) ? l->field->method : 0u;
-        if (!configuration_state(fw)) {
-            return GARD_SDO_ABORT_STATE;
+        if (!configuration_state(fw) || l->commit_pending) {
+            return GARD_SDO_ABORT_STATE; /* a queued commit re-initialises the map first */
         }
         if (sub == 14u) {
             c = check_f(f, 0.0f, true, 500.0f);
@@ -1291,7 +1291,7 @@ int32_t gard_fw_link_on_frame(gard_fw_t *fw, const gard_hal_can_frame_t *f, uint
         case GARD_CO_NMT_RESET_COMM:
             comm_defaults(l);
             fw->can.cfg.own_heartbeat_ms = fw->cfg.can.own_heartbeat_ms;
-            l->sdo.state = GARD_SDO_SERVER_IDLE;
+            gard_sdo_server_reset(&l->sdo);
             break;
         default: break;
         }
@@ -1361,8 +1361,7 @@ int32_t gard_fw_background_step(gard_fw_t *fw, uint32_t max_tiles)
         /* A queued map edit, unmasked: the tick reads the map meanwhile.
          * edit_pending is cleared last (after the call's stores), so the
          * tick refuses new edits until this one is in. */
-        const uint32_t c = map_edit_apply(fw);
-        l->edit_status = c == A_OK ? GARD_FW_EDIT_DONE : GARD_FW_EDIT_NO_MEMORY;
+        l->edit_status = map_edit_apply(fw); /* 0 or the abort code the request would give */
         l->edit_pending = false;
         return 1 + (l->spring_job.active || l->spring_pending_edit ? 1 : 0);
     }

@@ -170,7 +170,7 @@ static const gard_od_entry_t gard_od_table[] = {
     {0x2320u, 5u, GARD_OD_R32, GARD_OD_RW}, /* P2 */
     {0x2320u, 6u, GARD_OD_R32, GARD_OD_RW}, /* P3 */
     {0x2320u, 7u, GARD_OD_U8, GARD_OD_WO}, /* Execute */
-    {0x2320u, 8u, GARD_OD_U8, GARD_OD_RO}, /* Status */
+    {0x2320u, 8u, GARD_OD_U32, GARD_OD_RO}, /* Status */
     {0x2321u, 0u, GARD_OD_DOMAIN, GARD_OD_RW}, /* Polyline points */
     {0x2400u, 0u, GARD_OD_U8, GARD_OD_RO}, /* highest sub-index */
     {0x2400u, 1u, GARD_OD_R32, GARD_OD_RW}, /* x */

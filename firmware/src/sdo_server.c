@@ -386,6 +386,13 @@ static void drop_transfer(gard_sdo_server_t *s)
     s->state = GARD_SDO_SERVER_IDLE;
 }
 
+void gard_sdo_server_reset(gard_sdo_server_t *s)
+{
+    if (s != NULL) {
+        drop_transfer(s);
+    }
+}
+
 int32_t gard_sdo_server_on_frame(gard_sdo_server_t *s, const gard_hal_can_frame_t *req,
                                  uint64_t now_us, gard_hal_can_frame_t *resp)
 {

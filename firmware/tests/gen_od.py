@@ -109,7 +109,7 @@ var(0x2311, "Map data", DOMAIN, "rw")
 rec(0x2320, "Map edit", [
     ("Shape", U8, "rw", 1, 1, 3), ("Value", U8, "rw", 1, 0, 1), ("P0", R32, "rw", 0.0), ("P1", R32, "rw", 0.0),
     ("P2", R32, "rw", 0.0), ("P3", R32, "rw", 0.0), ("Execute", U8, "wo", 0, 1, 1),
-    ("Status", U8, "ro", 0)])
+    ("Status", U32, "ro", 0)])
 var(0x2321, "Polyline points", DOMAIN, "rw")
 rec(0x2400, "Virtual leading point", [("x", R32, "rw", 0.0), ("y", R32, "rw", 0.0)])
 rec(0x2401, "Game target", [("x", R32, "rw", 0.0), ("y", R32, "rw", 0.0)])

@@ -471,6 +471,7 @@ static void test_map_upload_staged(void)
     CHECK_EQ(download(0x2311u, 0u, ENC, 8u), 0x08000022u);
     CHECK_EQ(wr(0x2320u, 7u, 1u, 1u), 0x08000022u);
     CHECK_EQ(wr(0x2011u, 0u, 2u, 1u), 0x08000022u);  /* no mode before the map is in */
+    CHECK_EQ(wrf(0x2100u, 14u, 10.0f), 0x08000022u);  /* nor a field rebuild */
     CHECK(gard_fw_background_step(&FW, 1u) > 0);
     CHECK_EQ(rd(0x2310u, 10u, &v), 0u);
     CHECK_EQ(v, 0x05040004u);
@@ -497,6 +498,31 @@ static void test_map_upload_staged(void)
 /* The map upload by block download: every byte once, one acknowledgement
  * per GARD_SDO_BLOCK_SIZE segments, a lost segment re-sent, CRC and length
  * errors caught. */
+/* An NMT reset in the middle of a download: the staged data is dropped,
+ * not left open (a commit then finds no data). */
+static void test_nmt_reset_drops_an_open_download(void)
+{
+    uint8_t d[8] = {0x21u, 0x11u, 0x23u, 0x00u, 0, 0, 0, 0};
+    const uint8_t seg[8] = {0x00u, 1, 2, 3, 4, 5, 6, 7};
+    gard_hal_can_frame_t nmt;
+    uint8_t n = 0u;
+    uint32_t v = 1u;
+    setup_ready();
+    gard_co_put_u32(&d[4], 100u);
+    CHECK_EQ(sdo(d), 1);
+    CHECK_EQ(R.data[0], 0x60u);
+    CHECK_EQ(sdo(seg), 1);
+    memset(&nmt, 0, sizeof(nmt));
+    nmt.id = 0x000u;
+    nmt.dlc = 2u;
+    nmt.data[0] = 0x82u; /* reset communication */
+    nmt.data[1] = 0x10u;
+    (void)gard_fw_link_on_frame(&FW, &nmt, NOW(), &R, &n);
+    CHECK_EQ(rd(0x2310u, 8u, &v), 0u);
+    CHECK_EQ(v, 0u);
+    CHECK_EQ(wr(0x2310u, 7u, 1u, 1u), 0x05040004u); /* no data to commit */
+}
+
 static void test_map_upload_block(void)
 {
     static gard_map_t ref;
@@ -843,6 +869,27 @@ static void test_map_edit_staged(void)
     CHECK(calls > 1);
     gard_spring_sample(&FIELD, p, &frac, g);
     CHECK_NEAR(frac, 0.0, 1e-6);
+    /* an edit the painter refuses (a zig-zag over the whole map: more mixed
+     * tiles than the pool) leaves the abort code the request would have
+     * answered, and the map as it was */
+    {
+        static float zz[2u * 64u];
+        const uint32_t used = MAP.grid.used;
+        for (uint32_t i = 0u; i < 64u; i++) {
+            zz[2u * i] = (i & 1u) != 0u ? 645.0f : 5.0f;
+            zz[2u * i + 1u] = 5.0f + 8.0f * (float)i;
+        }
+        CHECK_EQ(download(0x2321u, 0u, (const uint8_t *)zz, sizeof zz), 0u);
+        CHECK_EQ(wr(0x2320u, 1u, 3u, 1u), 0u);
+        CHECK_EQ(wrf(0x2320u, 5u, 0.5f), 0u);
+        CHECK_EQ(wr(0x2320u, 7u, 1u, 1u), 0u);
+        CHECK(gard_fw_background_step(&FW, 1u) >= 0);
+        CHECK_EQ(rd(0x2320u, 8u, &gen1), 0u);
+        CHECK_EQ(gen1, 0x05040005u);
+        CHECK_EQ(MAP.grid.used, used);
+        CHECK_EQ(gard_map_permitted_at(&MAP, 100.0f, 100.0f), 1);
+        CHECK_EQ(wr(0x2320u, 1u, 1u, 1u), 0u); /* the next edit is accepted again */
+    }
     staged = field_hash();
     CHECK_EQ(gard_spring_build(&FIELD, &MAP, SCRATCH, sizeof(SCRATCH)), GARD_OK);
     CHECK_EQ(field_hash(), staged);                       /* same as a full build */
@@ -1155,6 +1202,7 @@ int main(void)
     RUN(test_map_edit_staged);
     RUN(test_map_upload_staged);
     RUN(test_map_upload_block);
+    RUN(test_nmt_reset_drops_an_open_download);
     RUN(test_map_upload_circle);
     RUN(test_corrupt_upload_keeps_map);
     RUN(test_codec_pool_too_small);

@@ -99,6 +99,7 @@ typedef struct {
     float vlp_mm[2];                   /* GUIDED virtual leading point */
     float vlp_dir[2];
     gard_ievc_search_t search;         /* the handle's recovery search (bounded per step) */
+    gard_ievc_search_t vlp_search;     /* the virtual leading point's (GUIDED) */
 } gard_ctrl_t;
 
 /* Defaults for a GARD of DESIGN.md §2 at 1 kHz: v_max 160 mm/s, a_max 1600

@@ -48,6 +48,7 @@ typedef struct {
     uint16_t slots;        /* pool capacity in tiles */
     uint16_t used;         /* slots in use */
     uint16_t free_head;    /* head of the free-slot list, 0xFFFF = empty */
+    uint32_t gen;          /* + 1 on every change of cell values (readers cache by it) */
 } gard_grid_t;
 
 /* Index entries needed for a width x height grid (0 if out of range). O(1). */

@@ -168,12 +168,14 @@ gard_status_t gard_ievc_step(const gard_ievc_params_t *params, const gard_ring_c
 /* Recovery search carried between steps (gard_ievc_step_search); zero it
  * to start. Belongs to one query point (the handle). */
 typedef struct {
-    int32_t cx, cy;   /* cell of an unfinished search */
+    int32_t cx, cy;   /* origin cell of an unfinished search */
     uint32_t next_r;  /* ring it resumes at (0: none) */
     uint32_t next_i;  /* ... and the point in that ring */
     int32_t best;     /* best point so far on that ring (-1: none) */
     float best_dot;
     uint32_t found_r; /* ring of the last find (0: none) */
+    uint32_t gen;     /* the view grid's generation at that find */
+    uint32_t has_dir; /* dir holds a find's direction */
     float dir[2];     /* unit direction to the last find */
 } gard_ievc_search_t;
 
@@ -186,10 +188,14 @@ typedef struct {
 
 /*
  * gard_ievc_step with a bounded recovery: a search that needs more than
- * GARD_IEVC_RECOVERY_POINTS ring points goes on at the next call for the
- * same cell and flags SEARCHING; meanwhile the output keeps to the last
- * find's direction (RECOVERING) or, before a first find, is 0 (BLOCKED).
- * Once found, the next calls start one ring inside the find.
+ * GARD_IEVC_RECOVERY_POINTS ring points goes on at the next call and flags
+ * SEARCHING; it keeps its origin cell while the handle stays within 2
+ * cells of it (a held handle jitters), and the output aims from the
+ * current position at the absolute cell found. Meanwhile the output keeps
+ * to the last find's direction (RECOVERING) or, before any find, is 0
+ * (BLOCKED). Once found, the next calls start one ring inside the find,
+ * from r_min again when the view's grid changed (an edit may have put a
+ * permitted cell nearer).
  * search == NULL: gard_ievc_step. Same errors.
  */
 gard_status_t gard_ievc_step_search(const gard_ievc_params_t *params,
