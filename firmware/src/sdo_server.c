@@ -59,6 +59,29 @@ static int32_t abort_to(gard_sdo_server_t *s, uint16_t index, uint8_t sub, uint3
     return 1;
 }
 
+/* Start a download of `total` bytes to index:sub (segmented or block):
+ * the size must match a fixed-size object, a streamed object is opened.
+ * 0 or the abort code. */
+static uint32_t begin_download(gard_sdo_server_t *s, uint16_t index, uint8_t sub,
+                               const gard_sdo_info_t *info, uint32_t total)
+{
+    if (info->size != 0u && total != info->size) {
+        return GARD_SDO_ABORT_LENGTH;
+    }
+    s->total = total;
+    s->domain = info->size == 0u;
+    if (s->domain) {
+        const uint32_t code = s->od.write(s->od.ctx, index, sub, 0u, NULL, 0u, total, false);
+        if (code != 0u) {
+            return code;
+        }
+    }
+    s->index = index;
+    s->sub = sub;
+    s->offset = 0u;
+    return 0u;
+}
+
 static int32_t initiate_download(gard_sdo_server_t *s, const gard_hal_can_frame_t *req,
                                  gard_hal_can_frame_t *resp)
 {
@@ -99,20 +122,10 @@ static int32_t initiate_download(gard_sdo_server_t *s, const gard_hal_can_frame_
     if ((cmd & 0x01u) == 0u) {
         return abort_to(s, index, sub, GARD_SDO_ABORT_LENGTH, resp);
     }
-    s->total = gard_co_get_u32(&req->data[4]);
-    if (info.size != 0u && s->total != info.size) {
-        return abort_to(s, index, sub, GARD_SDO_ABORT_LENGTH, resp);
+    code = begin_download(s, index, sub, &info, gard_co_get_u32(&req->data[4]));
+    if (code != 0u) {
+        return abort_to(s, index, sub, code, resp);
     }
-    s->domain = info.size == 0u;
-    if (s->domain) {
-        code = s->od.write(s->od.ctx, index, sub, 0u, NULL, 0u, s->total, false);
-        if (code != 0u) {
-            return abort_to(s, index, sub, code, resp);
-        }
-    }
-    s->index = index;
-    s->sub = sub;
-    s->offset = 0u;
     s->toggle = 0u;
     s->state = GARD_SDO_SERVER_DOWNLOAD;
     frame_start(s, resp, 0x60u, index, sub);
@@ -201,20 +214,13 @@ static int32_t initiate_block_download(gard_sdo_server_t *s, const gard_hal_can_
     if ((cmd & 0x02u) == 0u) {
         return abort_to(s, index, sub, GARD_SDO_ABORT_LENGTH, resp);
     }
-    s->total = gard_co_get_u32(&req->data[4]);
-    if ((info.size != 0u && s->total != info.size) || s->total == 0u) {
+    if (gard_co_get_u32(&req->data[4]) == 0u) {
         return abort_to(s, index, sub, GARD_SDO_ABORT_LENGTH, resp);
     }
-    s->domain = info.size == 0u;
-    if (s->domain) {
-        code = s->od.write(s->od.ctx, index, sub, 0u, NULL, 0u, s->total, false);
-        if (code != 0u) {
-            return abort_to(s, index, sub, code, resp);
-        }
+    code = begin_download(s, index, sub, &info, gard_co_get_u32(&req->data[4]));
+    if (code != 0u) {
+        return abort_to(s, index, sub, code, resp);
     }
-    s->index = index;
-    s->sub = sub;
-    s->offset = 0u;
     s->seq = 0u;
     s->last_seen = 0u;
     s->crc_on = (uint8_t)((cmd >> 2) & 1u);

@@ -777,6 +777,17 @@ static void test_limits_state_rules(void)
     CHECK_EQ(FW.state, GARD_FW_STATE_READY);
 }
 
+/* A run-time edit over SDO: paint a disc; 0 or the execute's abort code. */
+static uint32_t edit_disc(float cx, float cy, float r)
+{
+    CHECK_EQ(wr(0x2320u, 1u, 1u, 1u), 0u);
+    CHECK_EQ(wr(0x2320u, 2u, 1u, 1u), 0u);
+    CHECK_EQ(wrf(0x2320u, 3u, cx), 0u);
+    CHECK_EQ(wrf(0x2320u, 4u, cy), 0u);
+    CHECK_EQ(wrf(0x2320u, 5u, r), 0u);
+    return wr(0x2320u, 7u, 1u, 1u);
+}
+
 static void test_map_edit_runtime(void)
 {
     uint32_t gen0 = 0u, gen1 = 0u;
@@ -785,12 +796,7 @@ static void test_map_edit_runtime(void)
     CHECK_EQ(FW.state, GARD_FW_STATE_RUNNING);
     CHECK_EQ(gard_map_permitted_at(&MAP, 100.0f, 100.0f), 0);
     CHECK_EQ(rd(0x2300u, 7u, &gen0), 0u);
-    CHECK_EQ(wr(0x2320u, 1u, 1u, 1u), 0u);
-    CHECK_EQ(wr(0x2320u, 2u, 1u, 1u), 0u);
-    CHECK_EQ(wrf(0x2320u, 3u, 100.0f), 0u);
-    CHECK_EQ(wrf(0x2320u, 4u, 100.0f), 0u);
-    CHECK_EQ(wrf(0x2320u, 5u, 10.0f), 0u);
-    CHECK_EQ(wr(0x2320u, 7u, 1u, 1u), 0u);
+    CHECK_EQ(edit_disc(100.0f, 100.0f, 10.0f), 0u);
     CHECK_EQ(gard_map_permitted_at(&MAP, 100.0f, 100.0f), 1);
     CHECK_EQ(rd(0x2300u, 7u, &gen1), 0u);
     CHECK_EQ(gen1, gen0 + 1u);
@@ -837,12 +843,7 @@ static void test_map_edit_staged(void)
     FW.cfg.spring_staged = 1u;
     CHECK_EQ(gard_fw_background_step(&FW, 1u), 0);       /* nothing queued */
     CHECK_EQ(gard_fw_background_step(&FW, 0u), GARD_FW_EINVAL);
-    CHECK_EQ(wr(0x2320u, 1u, 1u, 1u), 0u);
-    CHECK_EQ(wr(0x2320u, 2u, 1u, 1u), 0u);
-    CHECK_EQ(wrf(0x2320u, 3u, 100.0f), 0u);
-    CHECK_EQ(wrf(0x2320u, 4u, 100.0f), 0u);
-    CHECK_EQ(wrf(0x2320u, 5u, 10.0f), 0u);
-    CHECK_EQ(wr(0x2320u, 7u, 1u, 1u), 0u);
+    CHECK_EQ(edit_disc(100.0f, 100.0f, 10.0f), 0u);
     /* queued, not painted: the main loop paints it (0x2320:8 = 1 pending) */
     CHECK_EQ(gard_map_permitted_at(&MAP, 100.0f, 100.0f), 0);
     CHECK_EQ(rd(0x2320u, 8u, &staged), 0u);

@@ -505,33 +505,33 @@ int main(void)
     phase_end();
     expect(gard_map_permitted_at(&core->map, 225.0f, 275.0f) == 1, "queued, not painted yet");
 
-    /* The staged spring work, one tile per main-loop pass, ticks between. */
+    /* The staged work in the main loop: first the queued edit's paint, then
+     * the spring field one tile per pass, ticks between. */
     {
-        static uint32_t step_instr[512];
-        uint32_t n = 0u;
+        static uint32_t tile_instr[512];
+        uint32_t tiles = 0u, t0;
         int32_t left;
         phase_begin("running_during_background");
-        do {
-            const uint32_t t0 = icount_now();
-            left = gard_fw_background_step(&FW, 1u);
-            if (n == 0u) { /* the first step paints the queued edit */
-                expect(gard_map_permitted_at(&core->map, 225.0f, 275.0f) == 0,
-                       "the edit is in the map after the first background step");
-                printf("background_paint instructions %u (50 x 50 mm erase)\n",
-                       (unsigned)icount_instr(&IC, icount_since(t0)));
-                n = 1u;
-                step_instr[0] = 0u;
-            } else if (left >= 0 && n < 512u) {
-                step_instr[n++] = icount_instr(&IC, icount_since(t0));
-            }
+        t0 = icount_now();
+        left = gard_fw_background_step(&FW, 1u);
+        printf("background_paint instructions %u (50 x 50 mm erase)\n",
+               (unsigned)icount_instr(&IC, icount_since(t0)));
+        expect(gard_map_permitted_at(&core->map, 225.0f, 275.0f) == 0,
+               "the edit is in the map after the first background step");
+        while (left > 0) {
             expect(ticks(1), "ticks between tiles");
-        } while (left > 0);
+            t0 = icount_now();
+            left = gard_fw_background_step(&FW, 1u);
+            if (left >= 0 && tiles < 512u) {
+                tile_instr[tiles++] = icount_instr(&IC, icount_since(t0));
+            }
+        }
+        expect(ticks(1), "a tick after the field work");
         phase_end();
-        expect(left == 0 && n > 1u, "spring work done in steps");
-        qsort(step_instr, n, sizeof step_instr[0], cmp_u32);
-        /* step_instr[0] is the paint's placeholder (0): tiles are 1..n-1 */
-        printf("background_step tiles %u median %u max %u\n", (unsigned)(n - 1u),
-               (unsigned)step_instr[n / 2u], (unsigned)step_instr[n - 1u]);
+        expect(left == 0 && tiles > 1u, "spring work done in steps");
+        qsort(tile_instr, tiles, sizeof tile_instr[0], cmp_u32);
+        printf("background_step tiles %u median %u max %u\n", (unsigned)tiles,
+               (unsigned)tile_instr[tiles / 2u], (unsigned)tile_instr[tiles - 1u]);
     }
 
     /* A protective stop and its ticks: a drive faults. */
