@@ -65,6 +65,18 @@ static void rebuild_free_list(gard_grid_t *g)
     }
 }
 
+/* Point index entry *e at `entry`, then free the slot it held (if any and
+ * not kept): a reader that preempts this sees the old tile or the new one,
+ * never a freed slot, whose first bytes become the free-list link. */
+static void replace_entry(gard_grid_t *g, uint16_t *e, uint16_t entry)
+{
+    const uint16_t old = *e;
+    *e = entry;
+    if (old < GARD_GRID_UNIFORM && old != entry) {
+        slot_release(g, old);
+    }
+}
+
 static void fill_tile(const gard_grid_t *g, uint8_t *t, uint32_t value)
 {
     if (g->bits == 1u) {
@@ -351,15 +363,8 @@ static void paint_apply(gard_grid_t *g, const gard_grid_shape_t *s, uint32_t val
             if (c == COVER_NONE) {
                 continue;
             }
-            /* Publish the index entry before a slot is freed (its first
-             * bytes become the free-list link): a reader that preempts the
-             * painter sees the old tile or the new one, never the link. */
             if (c == COVER_FULL) {
-                const uint16_t old_e = *e;
-                *e = (uint16_t)(GARD_GRID_UNIFORM | value);
-                if (old_e < GARD_GRID_UNIFORM) {
-                    slot_release(g, old_e);
-                }
+                replace_entry(g, e, (uint16_t)(GARD_GRID_UNIFORM | value));
                 continue;
             }
             if (*e >= GARD_GRID_UNIFORM) {
@@ -375,9 +380,7 @@ static void paint_apply(gard_grid_t *g, const gard_grid_shape_t *s, uint32_t val
             paint_tile_rows(g, t, &b, tx, value);
             uint32_t uv;
             if (tile_uniform(g, t, &uv)) {
-                const uint16_t slot = *e;
-                *e = (uint16_t)(GARD_GRID_UNIFORM | uv);
-                slot_release(g, slot);
+                replace_entry(g, e, (uint16_t)(GARD_GRID_UNIFORM | uv));
             }
         }
     }
@@ -565,14 +568,10 @@ gard_status_t gard_grid_write_tile8(gard_grid_t *g, uint32_t tx, uint32_t ty,
     }
     /* Readers may preempt this (the tick reads the spring field while the
      * main loop writes it): a new slot is filled before its index entry is
-     * published, a slot is freed only after its entry was replaced. A slot
-     * rewritten in place shows each cell old or new. */
+     * published (replace_entry). A slot rewritten in place shows each cell
+     * old or new. */
     if (uniform) {
-        const uint16_t old_e = *e;
-        *e = (uint16_t)(GARD_GRID_UNIFORM | cells[0]);
-        if (old_e < GARD_GRID_UNIFORM) {
-            slot_release(g, old_e);
-        }
+        replace_entry(g, e, (uint16_t)(GARD_GRID_UNIFORM | cells[0]));
         g->gen++;
         return GARD_OK;
     }
@@ -587,7 +586,7 @@ gard_status_t gard_grid_write_tile8(gard_grid_t *g, uint32_t tx, uint32_t ty,
     for (uint32_t r = 0; r < GARD_TILE; r++) {
         memcpy(t + (r << GARD_TILE_SHIFT), cells + (size_t)r * stride, GARD_TILE);
     }
-    *e = slot;
+    replace_entry(g, e, slot);
     g->gen++;
     return GARD_OK;
 }
@@ -600,12 +599,7 @@ gard_status_t gard_grid_fill_tile(gard_grid_t *g, uint32_t tx, uint32_t ty, uint
     if (tx >= g->tiles_x || ty >= g->tiles_y) {
         return GARD_ERANGE;
     }
-    uint16_t *e = &g->index[ty * g->tiles_x + tx];
-    const uint16_t old_e = *e;
-    *e = (uint16_t)(GARD_GRID_UNIFORM | value); /* published before the slot is freed */
-    if (old_e < GARD_GRID_UNIFORM) {
-        slot_release(g, old_e);
-    }
+    replace_entry(g, &g->index[ty * g->tiles_x + tx], (uint16_t)(GARD_GRID_UNIFORM | value));
     g->gen++;
     return GARD_OK;
 }
@@ -635,7 +629,7 @@ int gard_grid_region_uniform(const gard_grid_t *g, int32_t x0, int32_t y0,
                 if (e < GARD_GRID_UNIFORM) {
                     return 0;
                 }
-                const uint8_t ev = (uint8_t)(e & (g->bits == 1u ? 1u : 0xFFu)); /* no mark */
+                const uint8_t ev = gard_grid_uniform_value(g, e);
                 if (have && ev != v) {
                     return 0;
                 }

@@ -72,6 +72,13 @@ gard_status_t gard_grid_init(gard_grid_t *g, uint32_t width, uint32_t height,
 gard_status_t gard_grid_clear(gard_grid_t *g, uint32_t fill);
 
 /* Cell value; `outside` for coordinates beyond the grid. O(1), no checks on g. */
+/* The value of uniform index entry e. 1-bit grids: bits 1..7 are the
+ * painter's counting mark, invisible here so a reader may preempt a paint. */
+static inline uint8_t gard_grid_uniform_value(const gard_grid_t *g, uint16_t e)
+{
+    return (uint8_t)(e & (g->bits == 1u ? 1u : 0xFFu));
+}
+
 static inline uint8_t gard_grid_get(const gard_grid_t *g, int32_t x, int32_t y,
                                     uint8_t outside)
 {
@@ -81,9 +88,7 @@ static inline uint8_t gard_grid_get(const gard_grid_t *g, int32_t x, int32_t y,
     const uint16_t e = g->index[(uint32_t)(y >> GARD_TILE_SHIFT) * g->tiles_x +
                                 (uint32_t)(x >> GARD_TILE_SHIFT)];
     if (e >= GARD_GRID_UNIFORM) {
-        /* 1-bit grids: bits 1..7 of a uniform entry are the painter's
-         * counting mark, invisible here so a reader may preempt a paint */
-        return (uint8_t)(e & (g->bits == 1u ? 1u : 0xFFu));
+        return gard_grid_uniform_value(g, e);
     }
     const uint8_t *t = g->pool + (size_t)e * g->tile_bytes;
     if (g->bits == 1) {
