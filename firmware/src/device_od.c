@@ -804,14 +804,21 @@ static uint32_t move_go(gard_fw_t *fw)
 
 /* The upload's geometry against the buffers: cheap, so a staged commit is
  * refused at once when it could never fit. */
-static uint32_t map_commit_check(const gard_fw_t *fw)
+static bool upload_crc_ok(const gard_fw_link_t *l)
+{
+    return gard_crc32(0u, l->upload, l->upload_len) == l->up_crc;
+}
+
+/* with_crc: the CRC too (0.3 M instructions on the M4F for the circle, so a
+ * staged commit leaves it to the main loop). */
+static uint32_t map_commit_check(const gard_fw_t *fw, bool with_crc)
 {
     const gard_fw_link_t *l = &fw->link;
     const gard_spring_field_t *f = l->field;
     if (!configuration_state(fw) || l->map == NULL) {
         return GARD_SDO_ABORT_STATE;
     }
-    if (l->upload_len == 0u || l->upload_open) {
+    if (l->upload_len == 0u || l->upload_open || (with_crc && !upload_crc_ok(l))) {
         return GARD_SDO_ABORT_CRC;
     }
     if (l->up_w == 0u || l->up_h == 0u || l->up_w > GARD_GRID_MAX_SIDE ||
@@ -836,9 +843,9 @@ static uint32_t map_commit_check(const gard_fw_t *fw)
     return A_OK;
 }
 
-/* CRC, stream check, then the new map replaces the old one and the spring
- * field is rebuilt (queued when staged). ~8 M Cortex-M4F instructions for
- * the 5.6 KB circle: never inside an MCU tick. */
+/* Stream check, then the new map replaces the old one and the spring field
+ * is rebuilt (queued when staged). ~8 M Cortex-M4F instructions for the
+ * 5.6 KB circle: never inside an MCU tick. */
 static uint32_t map_commit_apply(gard_fw_t *fw)
 {
     gard_fw_link_t *l = &fw->link;
@@ -846,9 +853,6 @@ static uint32_t map_commit_apply(gard_fw_t *fw)
     gard_spring_field_t *f = l->field;
     uint32_t mixed = 0u;
     gard_fw_status_t st;
-    if (gard_crc32(0u, l->upload, l->upload_len) != l->up_crc) {
-        return GARD_SDO_ABORT_CRC;
-    }
     st = gard_map_codec_check(l->upload, l->upload_len, l->up_w, l->up_h, &mixed);
     if (st == GARD_FW_ENOMEM) {
         return GARD_SDO_ABORT_NO_MEMORY;
@@ -886,13 +890,7 @@ static uint32_t map_commit_apply(gard_fw_t *fw)
 static uint32_t map_commit(gard_fw_t *fw)
 {
     gard_fw_link_t *l = &fw->link;
-    uint32_t c;
-    if (fw->cfg.spring_staged == 0u && configuration_state(fw) && l->map != NULL &&
-        l->upload_len != 0u && !l->upload_open &&
-        gard_crc32(0u, l->upload, l->upload_len) != l->up_crc) {
-        return GARD_SDO_ABORT_CRC; /* the CRC first, as before staging existed */
-    }
-    c = map_commit_check(fw);
+    const uint32_t c = map_commit_check(fw, fw->cfg.spring_staged == 0u);
     if (c != A_OK) {
         return c;
     }
@@ -1353,7 +1351,7 @@ int32_t gard_fw_background_step(gard_fw_t *fw, uint32_t max_tiles)
     if (l->commit_pending) {
         /* A queued upload commit (~8 M instructions for the circle). Modes
          * are refused meanwhile, so no tick reads the map. */
-        l->commit_status = map_commit_apply(fw);
+        l->commit_status = upload_crc_ok(l) ? map_commit_apply(fw) : GARD_SDO_ABORT_CRC;
         l->commit_pending = false;
         return 1 + (l->spring_pending_rebuild || l->spring_job.active ? 1 : 0);
     }
