@@ -310,11 +310,11 @@ int32_t gard_fw_ads1232_poll(gard_fw_ads1232_t *adc, uint64_t now_us)
 {
     int32_t fresh = 0;
     uint8_t k;
-    uint8_t words = adc != NULL && adc->cfg.words_per_poll != 0u ? adc->cfg.words_per_poll
-                                                                 : GARD_FW_ADS1232_CHANNELS;
     if (adc == NULL) {
         return GARD_FW_EINVAL;
     }
+    uint8_t words = adc->cfg.words_per_poll != 0u ? adc->cfg.words_per_poll
+                                                  : GARD_FW_ADS1232_CHANNELS;
     const uint8_t first = adc->next_ch;
     for (k = 0u; k < GARD_FW_ADS1232_CHANNELS; k++) {
         const uint8_t i = (uint8_t)((first + k) % GARD_FW_ADS1232_CHANNELS);

@@ -31,13 +31,6 @@ extern uint32_t _sstack, _estack; /* stm32f405_sections.ld */
 #define CIRCLE_POINTS 720u
 #define PROBE_STEPS 1000u
 
-/* --- semihosting (qemu/semihost.h) ---------------------------------------- */
-
-__attribute__((noreturn)) static void smoke_exit(int ok)
-{
-    semihost_exit(ok);
-}
-
 /* QEMU's -append line (semihosting), read once. "wfi": the device's WFI main
  * loop, in real time; without it the loop polls, so that -icount
  * shift=3,sleep=off gives deterministic time (with WFI it coalesces two
@@ -362,7 +355,7 @@ static void stackguard_test(void)
     (void)recurse(0u);
     put_s("FAIL the recursion came back");
     flush();
-    smoke_exit(0);
+    semihost_exit(0);
 }
 
 void gard_port_smoke_begin(gard_port_core_t *core, gard_fw_status_t can_init)
@@ -496,7 +489,7 @@ static void report(gard_fw_t *fw)
         put_s(" check(s)");
     }
     flush();
-    smoke_exit(s_failures == 0u);
+    semihost_exit(s_failures == 0u);
 }
 
 void gard_port_smoke_after_tick(void *fw_)
@@ -529,12 +522,12 @@ void gard_port_smoke_fatal(uint32_t code)
               "stack overflow caught by the MPU guard (MemManage), handler on a fresh stack");
         put_s(s_failures == 0u ? "SMOKE OK" : "SMOKE FAILED");
         flush();
-        smoke_exit(s_failures == 0u);
+        semihost_exit(s_failures == 0u);
     }
     put_s("FATAL ");
     put_u(code);
     put_s(" (1 clock, 2 memory, 3 firmware init, 4 hard fault, 5 unexpected interrupt, "
           "6 MemManage, 7 bus fault, 8 usage fault)");
     flush();
-    smoke_exit(0);
+    semihost_exit(0);
 }
