@@ -408,17 +408,7 @@ class GardDevice:
         commit ended in (bad CRC 0x05040004, malformed 0x08000020, too big
         0x05040005), the old map then kept. The host port commits inside the
         request, so this returns at once there."""
-        t_end = time.monotonic() + timeout_s
-        while True:
-            st = self.read(0x2310, 10, "I")
-            if st != 1:
-                break
-            if time.monotonic() > t_end:
-                raise GardDeviceError(f"map commit still queued after {timeout_s} s")
-            time.sleep(0.005)
-        if st != 0 and raise_refused:
-            raise GardDeviceError(f"device refused the map commit: {ABORTS.get(st, 'abort')} (0x{st:08X})",
-                                  abort_code=st)
+        self._wait_queued(0x2310, 10, "map commit", timeout_s, raise_refused, 0.005)
 
     def map_info(self) -> dict:
         return {"width": self.read(0x2300, 1, "H"), "height": self.read(0x2300, 2, "H"),
@@ -436,16 +426,22 @@ class GardDevice:
         """Block while the last edit is queued; GardDeviceError with its abort
         code if the device refused it (e.g. 0x05040005: no room in the tile
         pool), or if it did not finish within timeout_s."""
+        self._wait_queued(0x2320, 8, "map edit", timeout_s, raise_refused, 0.002)
+
+    def _wait_queued(self, index: int, sub: int, what: str, timeout_s: float, raise_refused: bool,
+                     poll_s: float) -> None:
+        """Poll a work-status object (0 done, 1 queued, else the abort code
+        the work ended in: 0x2320:8, 0x2310:10) until it is not queued."""
         t_end = time.monotonic() + timeout_s
         while True:
-            st = self.edit_status()
-            if st != self.EDIT_PENDING:
+            st = self.read(index, sub, "I")
+            if st != 1:
                 break
             if time.monotonic() > t_end:
-                raise GardDeviceError(f"map edit still queued after {timeout_s} s")
-            time.sleep(0.002)
-        if st != self.EDIT_DONE and raise_refused:
-            raise GardDeviceError(f"device refused the map edit: {ABORTS.get(st, 'abort')} (0x{st:08X}); "
+                raise GardDeviceError(f"{what} still queued after {timeout_s} s")
+            time.sleep(poll_s)
+        if st != 0 and raise_refused:
+            raise GardDeviceError(f"device refused the {what}: {ABORTS.get(st, 'abort')} (0x{st:08X}); "
                                   "map unchanged", abort_code=st)
 
     def _edit(self, shape: int, permitted: bool, p, wait: bool = True) -> None:

@@ -159,7 +159,7 @@ class Telemetry:
 
     def tail(self, i: int) -> "Telemetry":
         """The rows from ``i`` on."""
-        return Telemetry(**{k: v[i:] for k, v in self.as_dict().items()})
+        return type(self)(**{k: v[i:] for k, v in self.as_dict().items()})
 
     @staticmethod
     def first(mask: np.ndarray) -> Optional[int]:
@@ -369,9 +369,11 @@ class EmulatedDevice:
     def start_recording(self) -> None:
         self._record = []
 
+    telemetry_class = Telemetry  # what record() returns (a subclass may add checks)
+
     def stop_recording(self) -> Telemetry:
         rows, self._record = self._record or [], None
-        return Telemetry.from_rows(rows)
+        return self.telemetry_class.from_rows(rows)
 
     def record(self, seconds: float) -> Telemetry:
         """Run for ``seconds`` recording every tick."""

@@ -51,9 +51,6 @@ CIA402 = {name: i for i, name in enumerate(CIA402_STATES)}
 # The per-tick record is pygard.hil.Telemetry (firmware telemetry, relay pin,
 # the emulator's true state); the tests call it Tel and add the stop check.
 class Tel(Telemetry):
-    def tail(self, i: int) -> "Tel":
-        return Tel(**{k: v[i:] for k, v in self.as_dict().items()})
-
     def stopped(self) -> np.ndarray:
         """Rows that show the protective stop on every channel: state PROTECTIVE_STOP,
         both targets 0, DRIVE_ENABLE low, both controlwords quick stop / disable voltage."""
@@ -65,11 +62,10 @@ class Tel(Telemetry):
 class HilDevice(EmulatedDevice):
     """EmulatedDevice with the CAN wire monitor on and the tests' short names."""
 
+    telemetry_class = Tel
+
     def __init__(self, rig, controller=None, config=None):
         super().__init__(rig, controller, config, monitor_wire=True)
-
-    def stop_recording(self) -> Tel:
-        return Tel(**super().stop_recording().as_dict())
 
     def rec(self, seconds: float) -> Tel:
         """Run ``seconds`` of emulated time, recording every tick."""
