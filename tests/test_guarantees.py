@@ -67,6 +67,21 @@ def test_powered_completes_the_path_without_turning_round_and_stays_in_the_band(
     assert r["max_breach_mm"] <= res, r
 
 
+@settings(max_examples=16, deadline=None)
+@given(st.floats(15.0, 45.0), SEED, RES, st.sampled_from([5.0, 20.0, 40.0, 100.0, 160.0]))
+@example(15.0, 0, 1.0, 20.0)   # these took the other band before the towed heading
+@example(15.0, 1, 0.25, 20.0)
+@example(20.0, 1, 1.0, 100.0)
+def test_powered_goes_straight_on_through_a_shallow_crossing(angle, seed, res, speed):
+    """Through another band crossing the path at 15-45 degrees Powered keeps
+    to its own band to the end (at 15-20 degrees 9 of 84 runs took the other
+    band: on 1 mm cells the aim at a one-cell band swings by more than half
+    the crossing's angle)."""
+    sc = mapgen.make("crossing", seed % 8, res_mm=res, angle_deg=angle)
+    r = G.powered_run(sc, speed)
+    assert r["completed"] and r["reversals_away"] == 0 and r["max_breach_mm"] <= res, r
+
+
 @settings(max_examples=25)
 @given(st.floats(0.0, 2 * np.pi), st.floats(-1.2, 1.2), RES)
 @example(0.0, 0.0, 0.25)  # the default path direction at the circle's rightmost point

@@ -627,6 +627,46 @@ int gard_ievc_path_start(const gard_ring_cache_t *rings, const gard_map_t *map,
     return 0;
 }
 
+#define HEADING_COS 0.866f
+
+/* The direction the path came along, scaled to `speed`, into h (cells): from
+ * the point towed GARD_IEVC_HEADING_MM behind the handle; V itself until the
+ * handle has come half that far, after a jump of more than the tow's length
+ * (a new start, an edit's recovery), or where V turned round against it (a
+ * reversal at a dead end: the towed point starts again from here). */
+static void heading_of(const gard_map_t *map, gard_ievc_search_t *search, float fx, float fy,
+                       float vx, float vy, float speed, float h[2])
+{
+    h[0] = vx;
+    h[1] = vy;
+    if (search == NULL) {
+        return;
+    }
+    const float len = fmaxf(GARD_IEVC_HEADING_MM * map->inv_res, path_min_radius(map));
+    float dx = fx - search->trail[0];
+    float dy = fy - search->trail[1];
+    float d = gard_norm2(dx, dy);
+    if (search->has_trail == 0u || d > 2.0f * len || (d >= 0.5f * len && dx * vx + dy * vy <= 0.0f)) {
+        search->trail[0] = fx;
+        search->trail[1] = fy;
+        search->has_trail = 1u;
+        return;
+    }
+    if (d > len) {
+        const float k = len / d;
+        dx *= k;
+        dy *= k;
+        search->trail[0] = fx - dx;
+        search->trail[1] = fy - dy;
+        d = len;
+    }
+    /* farther than 30 degrees from V it is a turn's lag, not a heading */
+    if (d >= 0.5f * len && dx * vx + dy * vy >= HEADING_COS * d * speed) {
+        h[0] = speed * dx / d;
+        h[1] = speed * dy / d;
+    }
+}
+
 static int path_choice(const gard_ring_cache_t *rings, const gard_map_t *map,
                        const gard_view_t *view, float fx, float fy, float vx, float vy,
                        float speed, float rf, gard_ievc_search_t *search, choice_t *c)
@@ -687,13 +727,19 @@ static int path_choice(const gard_ring_cache_t *rings, const gard_map_t *map,
         return 1;
     }
     choice_t back;
-    /* (a run of 3 points or fewer is longer than none behind by the slack) */
-    if (!c->band || c->len <= 1u + slack_of(1u) ||
-        !choose_on(rings, view, c->r, cx, cy, -vx, -vy, &back) || !back.band ||
-        c->len <= back.len + slack_of(back.len)) {
+    if (!c->band || c->len <= 1u || !choose_on(rings, view, c->r, cx, cy, -vx, -vy, &back) ||
+        !back.band || c->len < back.len + 2u) {
         return 0;
     }
-    search->latch_len = back.len; /* into a crossing: the band's run as behind */
+    /* The run ahead is longer than the band's behind (by 2 points: one is
+     * the raster's): another band joins it
+     * (or the band widens, or turns across the circle). Its middle lies
+     * between the bands: straight on (the point nearest the way the handle
+     * came) instead; latched once it is longer by the slack (a run of 3
+     * points or fewer is longer than none behind by the slack). */
+    if (c->len > 1u + slack_of(1u) && c->len > back.len + slack_of(back.len)) {
+        search->latch_len = back.len; /* into a crossing: the band's run as behind */
+    }
     return 1;
 }
 
@@ -768,7 +814,9 @@ gard_status_t gard_ievc_step_search(const gard_ievc_params_t *params,
         }
         const float rf = gard_clampf(reach * map->inv_res, 0.0f, 1.0e6f) + 0.5f;
         if (params->centerline == (uint32_t)GARD_IEVC_CENTERLINE_PATH) {
-            merged = path_choice(rings, map, view, fx, fy, vx, vy, speed, rf, search, &ch);
+            float h[2];
+            heading_of(map, search, fx, fy, vx, vy, speed, h);
+            merged = path_choice(rings, map, view, fx, fy, h[0], h[1], speed, rf, search, &ch);
         } else {
             (void)choose_on(rings, view, radius_of(rings, rf), cx, cy, vx, vy, &ch);
         }

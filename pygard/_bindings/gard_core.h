@@ -119,7 +119,7 @@ typedef struct {
 } gard_ctrl_output_t;
 typedef struct {
     uint32_t found_r; int32_t found_cell[2];
-    uint32_t has_ahead; float ahead[2]; float ahead_mm; ...;
+    uint32_t latch_len; uint32_t has_ahead; float ahead[2]; float ahead_mm; uint32_t has_trail; float trail[2]; ...;
 } gard_ievc_search_t;
 typedef struct {
     gard_ctrl_params_t params; uint32_t mode; gard_admittance_t adm;

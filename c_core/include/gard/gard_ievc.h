@@ -118,10 +118,18 @@ enum { GARD_IEVC_CENTERLINE_OFF = 0, GARD_IEVC_CENTERLINE_ON = 1, GARD_IEVC_CENT
  * took those swings (a U-turn on a 1 mm band at 20 mm/s, measured); one that
  * reaches past a band's end cap sees nothing ahead there: a dead end. 6 cells,
  * not 4: on 1 mm cells the arcs of two bands crossing at 15-45 degrees stay
- * merged on a 4-cell circle until the handle is past the crossing (Powered
- * through random crossings: 77 % went straight on with 4, 87.5 % with 6). */
+ * merged on a 4-cell circle until the handle is past the crossing
+ * (docs/algorithms.md, "Following a path"). */
 #define GARD_IEVC_PATH_MIN_CELLS 6u
 #define GARD_IEVC_PATH_MIN_MM 2.0f
+
+/* Following a path, "straight on" is the way the handle came: a point towed
+ * this far behind it (mm; or the smallest path circle's radius if larger)
+ * gives that direction, steady where the aim at a band of one or two cells
+ * swings by up to 13 degrees per ring point (1 mm cells, measured), so the
+ * side of a crossing at 15 degrees is told apart; short enough to lag a
+ * 10 mm turn by under 24 degrees. */
+#define GARD_IEVC_HEADING_MM 8.0f
 
 typedef struct {
     int8_t dx, dy;   /* candidate offset, cells */
@@ -214,6 +222,8 @@ typedef struct {
                          * direction of travel; through a crossing, straight on) */
     float ahead_mm;     /* the radius of the circle it lies on, mm */
     uint32_t started;   /* a path's direction was taken (gard_ievc_path_start) */
+    uint32_t has_trail; /* trail holds the towed point (GARD_IEVC_HEADING_MM) */
+    float trail[2];     /* ... in map cells: the handle came from there */
 } gard_ievc_search_t;
 
 /*
