@@ -116,10 +116,7 @@ def test_a_soft_zone_does_not_pull_the_handle_through_a_thin_wall(wall_mm, res, 
     zones of its two faces meet at its middle, where the spring's direction
     flips. Pushed across the wall at up to 60 N, with any slide along it, the
     handle stays on its side (before: over the ridge the other corridor's
-    spring pulled it through, 206 crossings in 18 runs of a 5 mm-wall maze).
-    Still short: beyond a wall's end, where the zones of two corridors' ends
-    meet, the ridge's last 3 cells before the zone's outer edge are not
-    marked (gard_spring.c, RIDGE_*)."""
+    spring pulled it through, 206 crossings in 18 runs of a 5 mm-wall maze)."""
     m = MotionRestrictionMap(int(240 / res), int(120 / res), res)
     y_wall = 60.0  # the corridors run the map's whole width: the wall has no end to go round
     m.rect(0, y_wall - 30, 240, y_wall)
@@ -132,6 +129,19 @@ def test_a_soft_zone_does_not_pull_the_handle_through_a_thin_wall(wall_mm, res, 
     f = np.tile([push_n * along, push_n], (n, 1))
     tr = c.run(n, 0.001, start, Plant(), extra_force_n=f, hand_f_max_n=60.0)
     assert tr.pos_mm[:, 1].max() < y_wall + wall_mm, tr.pos_mm[:, 1].max()
+
+
+@pytest.mark.parametrize("seed,pattern,res", [(0, "push", 0.5), (2, "spike", 0.5), (0, "push", 0.25),
+                                               (0, "reversal", 0.25), (2, "seek", 0.25)])
+def test_a_soft_zone_holds_up_to_its_outer_edge_beyond_a_wall_end(seed, pattern, res):
+    """The runs of `gard bench` in which AAN soft let the handle through a
+    maze's 5 mm wall where the zones of two corridors' ends meet beyond a
+    wall's end: the ridge's last three cells before the zone's outer edge were
+    not marked while the field's window had a margin of the zone only."""
+    sc = scene("maze", seed, res)
+    i = G.PATTERNS.index(pattern)
+    r = G.wall_run(sc, "aan_soft", 1000 * seed + i, seconds=4.0, pattern=pattern)
+    assert G.wall_crossings(sc.map, r.pos_mm) == 0
 
 
 @pytest.mark.parametrize("speed", [1.0, 5.0])

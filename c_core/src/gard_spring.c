@@ -24,7 +24,8 @@ static int32_t kernel_radius(const gard_spring_field_t *f)
 
 static int32_t margin(const gard_spring_field_t *f)
 {
-    return f->method == (uint32_t)GARD_SPRING_PAPER_CONV ? 2 * kernel_radius(f) : f->zone_cells;
+    return f->method == (uint32_t)GARD_SPRING_PAPER_CONV ? 2 * kernel_radius(f)
+                                                          : GARD_SPRING_MARGIN_CELLS(f->zone_cells);
 }
 
 /* Scratch for a run of k tiles along x, all in one caller buffer: the map
@@ -33,10 +34,10 @@ static int32_t margin(const gard_spring_field_t *f)
  * paper's method, the expanded map with its row prefix sums. */
 typedef struct {
     int32_t *best;  /* w */
-    uint16_t *g2;   /* w * h: squared horizontal distance, capped */
+    uint8_t *gx;    /* w * h: horizontal distance, capped (bytes: a zone is <= 250 cells) */
     uint16_t *pre;  /* (w + 1) * h: row prefix sums of e (paper) */
     uint8_t *mask;  /* w * h: the map sampled at field-cell centres */
-    uint8_t *vn;    /* w * h: rows to the nearest row with a finite g2, capped */
+    uint8_t *vn;    /* w * h: rows to the nearest row with a finite gx, capped */
     uint8_t *e;     /* w * h: expanded map (paper) */
     uint8_t *out;   /* 32j rows of 32k: the run's field values */
     int32_t k;      /* tiles per run along x that fit */
@@ -50,7 +51,7 @@ static size_t scratch_for(const gard_spring_field_t *f, size_t k, size_t j)
     const size_t m = (size_t)margin(f);
     const size_t w = GARD_TILE * k + 2u * m;
     const size_t h = GARD_TILE * j + 2u * m;
-    size_t n = 4u * w + 2u * w * h + 2u * w * h + (size_t)GARD_TILE * GARD_TILE * k * j;
+    size_t n = 4u * w + 3u * w * h + (size_t)GARD_TILE * GARD_TILE * k * j;
     if (f->method == (uint32_t)GARD_SPRING_PAPER_CONV) {
         n += 2u * (w + 1u) * h + w * h;
     }
@@ -86,8 +87,7 @@ static int scratch_split(const gard_spring_field_t *f, void *mem, size_t bytes, 
     uint8_t *p = (uint8_t *)mem;
     s->best = (int32_t *)(void *)p;
     p += 4u * w;
-    s->g2 = (uint16_t *)(void *)p;
-    p += 2u * w * h;
+    /* the 16-bit buffer first (aligned after best), then the bytes */
     if (f->method == (uint32_t)GARD_SPRING_PAPER_CONV) {
         s->pre = (uint16_t *)(void *)p;
         p += 2u * (w + 1u) * h;
@@ -97,6 +97,8 @@ static int scratch_split(const gard_spring_field_t *f, void *mem, size_t bytes, 
         s->pre = NULL;
         s->e = NULL;
     }
+    s->gx = p;
+    p += w * h;
     s->mask = p;
     p += w * h;
     s->vn = p;
@@ -189,25 +191,25 @@ static void sample_row(const gard_map_t *map, uint32_t shift, int32_t fx0, int32
     }
 }
 
-/* Squared horizontal distance (cells) of each window cell to a permitted
- * cell of its row, capped at (cap + 1)^2. Rows are cut into runs with memchr
+/* Horizontal distance (cells) of each window cell to a permitted cell of its
+ * row, capped at cap + 1 (<= 254: a byte). Rows are cut into runs with memchr
  * (permitted runs are 0, a prohibited run between permitted cells at p and q
- * is min(x - p, q - x, cap + 1)^2), so each inner loop is branch-free and
+ * is min(x - p, q - x, cap + 1)), so each inner loop is branch-free and
  * uniform stretches cost little. */
-static void row_distance2(const uint8_t *mask, uint16_t *g2, int32_t w, int32_t h, int32_t cap)
+static void row_distance(const uint8_t *mask, uint8_t *gx, int32_t w, int32_t h, int32_t cap)
 {
     const int32_t far = cap + 1;
     const int32_t far_pos = INT32_MAX / 4; /* "no permitted cell on this side" */
     for (int32_t y = 0; y < h; y++) {
         const uint8_t *m = mask + (size_t)y * (size_t)w;
-        uint16_t *gr = g2 + (size_t)y * (size_t)w;
+        uint8_t *gr = gx + (size_t)y * (size_t)w;
         int32_t x = 0;
         int32_t left = -far_pos; /* last permitted cell before x */
         while (x < w) {
             if (m[x]) {
                 const uint8_t *z = memchr(m + x, 0, (size_t)(w - x));
                 const int32_t e = z == NULL ? w : (int32_t)(z - m);
-                memset(gr + x, 0, sizeof(uint16_t) * (size_t)(e - x));
+                memset(gr + x, 0, (size_t)(e - x));
                 left = e - 1;
                 x = e;
                 continue;
@@ -220,7 +222,7 @@ static void row_distance2(const uint8_t *mask, uint16_t *g2, int32_t w, int32_t 
                 const int32_t dr = right - i;
                 d = dr < d ? dr : d;
                 d = d < far ? d : far;
-                gr[i] = (uint16_t)(d * d);
+                gr[i] = (uint8_t)d;
             }
             x = e;
         }
@@ -231,17 +233,16 @@ static void row_distance2(const uint8_t *mask, uint16_t *g2, int32_t w, int32_t 
  * the nearest row of its column with a finite horizontal distance. Cells
  * with vn > cap are beyond the zone whatever the column search finds. Two
  * sweeps over rows, each a contiguous loop over x. */
-static void vertical_near(const uint16_t *g2, uint8_t *vn, int32_t w, int32_t h, int32_t cap)
+static void vertical_near(const uint8_t *gx, uint8_t *vn, int32_t w, int32_t h, int32_t cap)
 {
-    const int32_t far2 = (cap + 1) * (cap + 1);
     const uint8_t far = (uint8_t)(cap + 1);
     for (int32_t y = 0; y < h; y++) {
-        const uint16_t *g = g2 + (size_t)y * (size_t)w;
+        const uint8_t *g = gx + (size_t)y * (size_t)w;
         uint8_t *v = vn + (size_t)y * (size_t)w;
         const uint8_t *above = y > 0 ? v - w : NULL;
         for (int32_t x = 0; x < w; x++) {
             const uint8_t up = above != NULL ? (uint8_t)(above[x] < far ? above[x] + 1 : far) : far;
-            v[x] = (int32_t)g[x] < far2 ? 0u : up;
+            v[x] = g[x] < far ? 0u : up;
         }
     }
     for (int32_t y = h - 1; y-- > 0;) {
@@ -256,32 +257,33 @@ static void vertical_near(const uint16_t *g2, uint8_t *vn, int32_t w, int32_t h,
 
 /* Squared Euclidean distance to the nearest permitted cell within cap rows,
  * for n cells of window row y from column x0: best[i] = min over |dy| <= cap
- * of dy^2 + g2[y + dy][x0 + i]. Works in 32-cell segments, each stopping once
+ * of dy^2 + gx[y + dy][x0 + i]^2. Works in 32-cell segments, each stopping once
  * dy^2 exceeds the best of every cell that can still improve (cells whose
  * column has nothing finite within cap rows cannot). The inner loops are
  * branch-free over contiguous cells (they vectorise). */
-static void column_min(const uint16_t *g2, const uint8_t *vn, int32_t w, int32_t y, int32_t x0,
+static void column_min(const uint8_t *gx, const uint8_t *vn, int32_t w, int32_t y, int32_t x0,
                        int32_t n, int32_t cap, int32_t *best)
 {
     for (int32_t s0 = 0; s0 < n; s0 += GARD_TILE) {
         const int32_t sn = n - s0 < GARD_TILE ? n - s0 : GARD_TILE;
         const size_t at = (size_t)y * (size_t)w + (size_t)(x0 + s0);
-        const uint16_t *c = g2 + at;
+        const uint8_t *c = gx + at;
         const uint8_t *v = vn + at;
         int32_t *b = best + s0;
         int32_t worst = 0;
         for (int32_t i = 0; i < sn; i++) {
-            b[i] = (int32_t)c[i];
+            b[i] = (int32_t)c[i] * (int32_t)c[i];
             const int32_t live = v[i] <= cap ? b[i] : 0;
             worst = live > worst ? live : worst;
         }
         for (int32_t dy = 1; dy <= cap && dy * dy < worst; dy++) {
-            const uint16_t *pa = c + (ptrdiff_t)dy * w;
-            const uint16_t *pb = c - (ptrdiff_t)dy * w;
+            const uint8_t *pa = c + (ptrdiff_t)dy * w;
+            const uint8_t *pb = c - (ptrdiff_t)dy * w;
             const int32_t dy2 = dy * dy;
             worst = 0;
             for (int32_t i = 0; i < sn; i++) {
-                const int32_t m = (int32_t)(pa[i] < pb[i] ? pa[i] : pb[i]) + dy2;
+                const int32_t d = (int32_t)(pa[i] < pb[i] ? pa[i] : pb[i]);
+                const int32_t m = d * d + dy2;
                 b[i] = m < b[i] ? m : b[i];
                 const int32_t live = v[i] <= cap ? b[i] : 0;
                 worst = live > worst ? live : worst;
@@ -303,11 +305,13 @@ static void column_min(const uint16_t *g2, const uint8_t *vn, int32_t w, int32_t
  * (the distance is monotone along a line away from one wall, quantised or
  * not); a plain 90-degree corner of prohibited space has no ridge. Ridges
  * lower than RIDGE_MIN_CELLS stay (no ridge is nearer the permitted set). The
- * cells two away are in the window (its margin is the zone) but their values
- * are exact only below the zone less RIDGE_REACH + 1: a ridge whose sides are
- * higher is not marked (a wall almost two zones thick), whatever the run.
+ * window's margin is the zone plus RIDGE_REACH + 1 (GARD_SPRING_MARGIN_CELLS),
+ * so the cells two away from the run's ring are exact up to the zone: a ridge
+ * is marked up to the zone's outer edge (with a margin of the zone only, its
+ * last three cells there were not, and a handle slipped through beyond a
+ * wall's end).
  */
-#define RIDGE_REACH 2
+#define RIDGE_REACH GARD_SPRING_RIDGE_REACH_CELLS
 #define RIDGE_MIN_CELLS 1.0f
 
 static uint8_t quantise(float frac)
@@ -329,38 +333,28 @@ static void build_run(const gard_spring_field_t *f, const gard_map_t *map, uint3
     for (int32_t y = 0; y < h; y++) {
         sample_row(map, f->shift, wx0, wy0 + y, w, s->mask + (size_t)y * (size_t)w);
     }
-    row_distance2(s->mask, s->g2, w, h, mg);
-    vertical_near(s->g2, s->vn, w, h, mg);
+    row_distance(s->mask, s->gx, w, h, mg);
+    vertical_near(s->gx, s->vn, w, h, mg);
     if (f->method == (uint32_t)GARD_SPRING_DISTANCE) {
         const float inv = 1.0f / (float)f->zone_cells;
         /* The values over the run and RIDGE_REACH + 1 cells around it, into
-         * the map window's buffer (free once row_distance2 has read it). */
-        const int32_t ext = mg >= RIDGE_REACH + 1 ? RIDGE_REACH + 1 : 0;
+         * the map window's buffer (free once row_distance has read it): the
+         * window's margin is the zone beyond them too, so each is exact up
+         * to the zone and the ridges do not depend on how the field is cut
+         * into runs (staged and whole builds agree). */
+        const int32_t ext = RIDGE_REACH + 1;
         const int32_t ew = ow + 2 * ext;
         const int32_t eh = oh + 2 * ext;
         uint8_t *q = s->mask;
         for (int32_t r = 0; r < eh; r++) {
-            /* rows around the run look no farther than the window holds:
-             * their values are exact below mg - ext (see `exact`) */
-            const int32_t cap = r >= ext && r < ext + oh ? f->zone_cells : f->zone_cells - ext;
-            column_min(s->g2, s->vn, w, mg - ext + r, mg - ext, ew, cap, s->best);
+            column_min(s->gx, s->vn, w, mg - ext + r, mg - ext, ew, f->zone_cells, s->best);
             for (int32_t i = 0; i < ew; i++) {
                 q[(size_t)r * (size_t)ew + (size_t)i] = quantise(sqrtf((float)s->best[i]) * inv);
             }
         }
-        if (ext == 0) {
-            for (int32_t r = 0; r < oh; r++) {
-                memcpy(s->out + (size_t)r * (size_t)ow, q + (size_t)r * (size_t)ew, (size_t)ow);
-            }
-            return;
-        }
         /* ridge cells over the run and one cell around it, into vn (free
          * now that the distances are taken) */
         const uint8_t ridge_min = quantise(RIDGE_MIN_CELLS * inv);
-        /* below this a value around the run is exact (its nearest permitted
-         * cell lies in the window), so the ridges do not depend on how the
-         * field is cut into runs: staged and whole builds agree */
-        const uint8_t exact = quantise((float)(mg - RIDGE_REACH - 1) * inv);
         const ptrdiff_t dx = RIDGE_REACH, dy = (ptrdiff_t)RIDGE_REACH * ew;
         const int32_t rw = ow + 2, rh = oh + 2;
         uint8_t *ridge = s->vn;
@@ -370,10 +364,8 @@ static void build_run(const gard_spring_field_t *f, const gard_map_t *map, uint3
             for (int32_t i = 0; i < rw; i++) {
                 const uint8_t v = c[i];
                 rr[i] = (uint8_t)(v >= ridge_min && v < 255u &&
-                                  ((v > c[i - dx] && v > c[i + dx] && c[i - dx] < exact &&
-                                    c[i + dx] < exact) ||
-                                   (v > c[i - dy] && v > c[i + dy] && c[i - dy] < exact &&
-                                    c[i + dy] < exact)));
+                                  ((v > c[i - dx] && v > c[i + dx]) ||
+                                   (v > c[i - dy] && v > c[i + dy])));
             }
         }
         /* a ridge three cells thick: a handle held within a cell of the
@@ -400,7 +392,7 @@ static void build_run(const gard_spring_field_t *f, const gard_map_t *map, uint3
     const int32_t ew = ow + 2 * rk;
     const int32_t eh = oh + 2 * rk;
     for (int32_t r = 0; r < eh; r++) {
-        column_min(s->g2, s->vn, w, mg - rk + r, mg - rk, ew, rk, s->best);
+        column_min(s->gx, s->vn, w, mg - rk + r, mg - rk, ew, rk, s->best);
         uint16_t *pr = s->pre + (size_t)r * (size_t)(ew + 1);
         pr[0] = 0;
         for (int32_t i = 0; i < ew; i++) {

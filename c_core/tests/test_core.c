@@ -450,6 +450,10 @@ static void test_spring(void)
                                sizeof field_index / sizeof field_index[0], field_pool,
                                sizeof field_pool) == GARD_OK);
         CHECK(gard_spring_scratch_bytes(&f) <= sizeof scratch);
+        if (method == 0u) { /* the constant static buffers are sized with */
+            CHECK(gard_spring_scratch_bytes(&f) ==
+                  GARD_SPRING_SCRATCH_BYTES((uint32_t)f.zone_cells));
+        }
         CHECK(gard_spring_build(&f, &m, scratch, sizeof scratch) == GARD_OK);
         CHECK(f.valid == 1);
         float frac;

@@ -62,6 +62,21 @@ typedef struct {
 /* Field cells along x and y for a map and shift (ceil). */
 uint32_t gard_spring_field_side(uint32_t map_cells, uint32_t shift);
 
+/* The distance method's window around a run of tiles: the zone, and beyond
+ * it the ridge test's reach (2 cells) and its ring of one cell, so that the
+ * values it compares are exact up to the zone (gard_spring.c, ridges). */
+#define GARD_SPRING_RIDGE_REACH_CELLS 2
+#define GARD_SPRING_MARGIN_CELLS(zone_cells) ((zone_cells) + GARD_SPRING_RIDGE_REACH_CELLS + 1)
+
+/* gard_spring_scratch_bytes() of a distance-method field of `zone_cells`, as a
+ * constant for static buffers: the window's side w = 32 + 2 margins, a 4-byte
+ * row, three byte planes and one 32 x 32 tile out. */
+#define GARD_SPRING_SCRATCH_BYTES(zone_cells)                                          \
+    (4u * (32u + 2u * (uint32_t)GARD_SPRING_MARGIN_CELLS(zone_cells)) +                \
+     3u * (32u + 2u * (uint32_t)GARD_SPRING_MARGIN_CELLS(zone_cells)) *                \
+         (32u + 2u * (uint32_t)GARD_SPRING_MARGIN_CELLS(zone_cells)) +                 \
+     1024u)
+
 /* Scratch bytes a build/update needs at least (one tile at a time). */
 size_t gard_spring_scratch_bytes(const gard_spring_field_t *f);
 

@@ -27,11 +27,9 @@
 #define FIELD_INDEX_LEN (TILES(FIELD_SIDE(GARD_PORT_MAP_W)) * TILES(FIELD_SIDE(GARD_PORT_MAP_H)))
 
 /* gard_spring_scratch_bytes() for the distance method, one tile at a time
- * (c_core/src/gard_spring.c, scratch_for): margin M = zone cells,
- * w = h = 32 + 2M, 4w + 4wh + 32 x 32 bytes. Checked at init. */
+ * (gard_spring.h). Checked at init. */
 #define FIELD_ZONE_CELLS 12u /* ceil(12 mm / 1 mm) */
-#define SCRATCH_SIDE (32u + 2u * FIELD_ZONE_CELLS)
-#define SCRATCH_BYTES (4u * SCRATCH_SIDE + 4u * SCRATCH_SIDE * SCRATCH_SIDE + 1024u)
+#define SCRATCH_BYTES GARD_SPRING_SCRATCH_BYTES(FIELD_ZONE_CELLS)
 
 /* gard_ring_cache_points(2, r_max) for the radii offered (checked at init). */
 #if GARD_PORT_RING_R_MAX == 10
