@@ -276,9 +276,10 @@ static void march(const gard_ctrl_t *c, const float q[2], float dir[2], float v[
     uint32_t f = 0;
     (void)gard_ievc_step_search(&ip, c->rings, c->map, &view, q, want, v, &f, search);
     /* reverse at a dead end, not while a recovery search is still going on
-     * (that would spend its budget twice and report a reversal) */
-    if (speed > 0.0f && (f & (GARD_FLAG_BLOCKED | GARD_FLAG_LOST)) != 0u &&
-        (f & GARD_FLAG_SEARCHING) == 0u) {
+     * (that would spend its budget twice and report a reversal), nor when
+     * nothing is within reach at all (LOST: the search looks every way, so
+     * the way back finds nothing either; it searched twice a tick) */
+    if (speed > 0.0f && (f & GARD_FLAG_BLOCKED) != 0u && (f & GARD_FLAG_SEARCHING) == 0u) {
         dir[0] = -dir[0];
         dir[1] = -dir[1];
         want[0] = -want[0];

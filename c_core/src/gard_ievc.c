@@ -357,6 +357,16 @@ static int32_t recover(const gard_ring_cache_t *rings, const gard_view_t *view, 
     uint32_t budget = search != NULL ? GARD_IEVC_RECOVERY_POINTS : UINT32_MAX;
     if (search != NULL) {
         const int32_t ddx = cx - search->cx, ddy = cy - search->cy;
+        const int32_t ldx = cx - search->lost_cell[0], ldy = cy - search->lost_cell[1];
+        if (search->has_lost != 0u && search->lost_gen == view->grid->gen && ldx >= -2 &&
+            ldx <= 2 && ldy >= -2 && ldy <= 2) {
+            /* nothing within reach here, and the map is as it was: searching
+             * again, 64 points a step for ever, would find nothing either
+             * (a guided point started far off the path cost 10 K
+             * instructions every tick on the MCU) */
+            return -1;
+        }
+        search->has_lost = 0u;
         if (search->found_r != 0u && search->gen != view->grid->gen) {
             search->found_r = 0u; /* the map changed: something may be nearer now */
         }
@@ -409,6 +419,10 @@ static int32_t recover(const gard_ring_cache_t *rings, const gard_view_t *view, 
     if (search != NULL) {
         search->found_r = 0u;
         search->has_dir = 0u;
+        search->has_lost = 1u;
+        search->lost_gen = view->grid->gen;
+        search->lost_cell[0] = *ox;
+        search->lost_cell[1] = *oy;
     }
     return -1;
 }

@@ -7,7 +7,8 @@
  * (port/stm32f4/memory.c, config.c: staged map work, one ADC word a tick) with the typical
  * map, a 100 mm-radius circle with a 0.5 mm band. The outside world is the
  * C fake HAL (two CiA 402 drives, three ADS1232) with a patient who pushes
- * the handle outward into the spring zone and round the circle.
+ * the handle outward into the spring zone and round the circle, then a
+ * hostile one (random 0-60 N pushes, spikes, reversals; a fixed seed).
  *
  * What is counted: every instruction of gard_fw_tick except those inside
  * the HAL callbacks, which here run the fake's models. Each callback goes
@@ -233,6 +234,11 @@ static void phase_end(void)
     if (p->n == 0u) {
         return;
     }
+    uint32_t at = 0u;
+    for (uint32_t i = 1u; i < p->n; i++) {
+        at = p->instr[i] > p->instr[at] ? i : at;
+    }
+    printf("tick_cost_max_at %s tick %u\n", p->name, (unsigned)at);
     qsort(p->instr, p->n, sizeof p->instr[0], cmp_u32);
     printf("tick_cost %s ticks %u median %u p99 %u max %u calls", p->name, (unsigned)p->n,
            (unsigned)p->instr[p->n / 2u], (unsigned)p->instr[(p->n * 99u) / 100u],
@@ -250,12 +256,58 @@ static void phase_end(void)
 
 /* ---- the world between ticks ------------------------------------------- */
 
-static int s_patient; /* push outward and round the circle */
+static int s_patient; /* 0: hands off; 1: push outward and round the circle;
+                       * 2: a hostile patient (below) */
+
+/* A hostile patient, from a fixed seed: holds a random push of 0-60 N in a
+ * random direction for 20-400 ms, then another; one hold in four is a spike
+ * of 60 N for 20 ms, one in eight a reversal of the last push. The tick's
+ * costliest paths (the guard against a wall, recovery, the zone's ridges)
+ * come from such pushes, not from a steady one. */
+static uint32_t s_rng = 0x2545F491u;
+static float s_push[2];
+static int s_hold_ms;
+
+static uint32_t xorshift32(void)
+{
+    s_rng ^= s_rng << 13;
+    s_rng ^= s_rng >> 17;
+    s_rng ^= s_rng << 5;
+    return s_rng;
+}
+
+static float uniform01(void)
+{
+    return (float)(xorshift32() >> 8) * (1.0f / 16777216.0f);
+}
+
+static void hostile_push(void)
+{
+    if (s_hold_ms-- > 0) {
+        return;
+    }
+    const uint32_t kind = xorshift32() % 8u;
+    if (kind == 0u) { /* reversal */
+        s_push[0] = -s_push[0];
+        s_push[1] = -s_push[1];
+        s_hold_ms = 20 + (int)(uniform01() * 380.0f);
+        return;
+    }
+    const float a = uniform01() * 6.2831853f;
+    const float f = kind <= 2u ? 60.0f : uniform01() * 60.0f; /* kinds 1, 2: spikes */
+    s_push[0] = f * cosf(a);
+    s_push[1] = f * sinf(a);
+    s_hold_ms = kind <= 2u ? 20 : 20 + (int)(uniform01() * 380.0f);
+}
 
 static void patient(void)
 {
     float fx = 0.0f, fy = 0.0f;
-    if (s_patient) {
+    if (s_patient == 2) {
+        hostile_push();
+        fx = s_push[0];
+        fy = s_push[1];
+    } else if (s_patient) {
         const float dx = FW.pos_mm[0] - 325.0f, dy = FW.pos_mm[1] - 275.0f;
         const float r = sqrtf(dx * dx + dy * dy);
         if (r > 1.0f) {
@@ -475,6 +527,12 @@ int main(void)
     run_mode("running_aan_hard", GARD_MODE_AAN_HARD, 1000);
     run_mode("running_guided", GARD_MODE_GUIDED, 1000);
     run_mode("running_aan_soft", GARD_MODE_AAN_SOFT, 5000);
+    s_patient = 2;
+    run_mode("running_transparent_hostile", GARD_MODE_TRANSPARENT, 3000);
+    run_mode("running_aan_hard_hostile", GARD_MODE_AAN_HARD, 3000);
+    run_mode("running_guided_hostile", GARD_MODE_GUIDED, 3000);
+    run_mode("running_aan_soft_hostile", GARD_MODE_AAN_SOFT, 3000);
+    s_patient = 1;
     /* The band point nearest the handle: the edit below erases 50 x 50 mm
      * around it, so the handle is outside the map while the spring work is
      * pending (a recovering tick, the costliest kind). */

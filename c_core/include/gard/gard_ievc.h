@@ -46,7 +46,9 @@
  *    most every cached ring point once (6568 points, ~0.4 M Cortex-M4F
  *    instructions for r_max 32: too much for one MCU tick);
  *    gard_ievc_step_search (the controller's) spreads the search over steps,
- *    GARD_IEVC_RECOVERY_POINTS points each.
+ *    GARD_IEVC_RECOVERY_POINTS points each, and once a whole search found
+ *    nothing it stays LOST at O(1) a step while the query point stays within
+ *    2 cells of where it searched and the view's grid is unchanged.
  *  - Variant GARD_IEVC_PAPER aims at the integer candidate offset from the
  *    current cell, as Algorithm 1; GARD_IEVC_SUBCELL (default) aims from
  *    the exact position at the candidate cell's centre.
@@ -222,6 +224,9 @@ typedef struct {
                          * direction of travel; through a crossing, straight on) */
     float ahead_mm;     /* the radius of the circle it lies on, mm */
     uint32_t started;   /* a path's direction was taken (gard_ievc_path_start) */
+    uint32_t has_lost;  /* a whole search around lost_cell found nothing ... */
+    uint32_t lost_gen;  /* ... in this generation of the view's grid */
+    int32_t lost_cell[2];
     uint32_t has_trail; /* trail holds the towed point (GARD_IEVC_HEADING_MM) */
     float trail[2];     /* ... in map cells: the handle came from there */
 } gard_ievc_search_t;
