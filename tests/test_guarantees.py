@@ -10,7 +10,7 @@ from hypothesis import example, given, settings, strategies as st
 
 from pygard import guarantees as G
 from pygard import mapgen, metrics
-from pygard.core import FLAGS, ControlParams, Controller, MotionRestrictionMap, Plant, SpringForceMap
+from pygard.core import FLAGS, ControlParams, Controller, MotionRestrictionMap, Plant, RingCache, SpringForceMap
 from pygard.errors import GardInvalidArgument
 
 RES = st.sampled_from([0.25, 0.5, 1.0])
@@ -237,3 +237,22 @@ def test_the_maze_of_the_issue_holds_at_0_25_mm():
             r = G.wall_run(sc, mode, 5, seconds=5.0, mass_kg=mass, pattern=pattern)
             worst = max(worst, float(r.breach_mm.max()))
     assert worst <= 0.25
+
+
+@pytest.mark.parametrize("off_mm", [9.0, 11.5])
+def test_a_guided_point_started_beyond_reach_of_the_path_holds_lost_without_turning(off_mm):
+    """Guided started with the handle in the spring zone farther than the ring
+    cache's reach (the MCU's: 32 cells, 8 mm) from the band: the guided point is LOST and holds,
+    the handle stays near where it was; no reversal flip-flop (it reversed on
+    every LOST step and searched twice a tick before)."""
+    m = MotionRestrictionMap(2600, 2200, 0.25)
+    a = 2 * np.pi * np.arange(721) / 720
+    m.polyline(np.column_stack([325 + 100 * np.cos(a), 275 + 100 * np.sin(a)]), 0.5)
+    spring = SpringForceMap(m, 12.0, shift=2)
+    start = (325.0, 375.0 + off_mm)
+    c = Controller(m, ControlParams(), spring=spring, rings=RingCache(2, 32))
+    c.set_mode("guided", start)
+    tr = c.run(2000, 0.001, start, Plant())
+    assert np.all(tr.flags[10:] & FLAGS["lost"])
+    assert not np.any(tr.flags & FLAGS["reversed"])
+    assert np.hypot(*(tr.pos_mm[-1] - np.asarray(start))) < 5.0
