@@ -284,9 +284,11 @@ class EmulatedDevice:
                 timeout_s: float = 30.0) -> None:
         """Straight move to a point (e.g. a trajectory's start); with ``wait``,
         run the emulator until the firmware reports arrival."""
+        issued = self.telemetry.tick
         check(lib.gard_fw_move_to(self.fw, x_mm, y_mm, speed_mm_s), f"move_to({x_mm}, {y_mm})")
         if wait:
-            self.run_until(lambda d: d.arrived, timeout_s)
+            # arrival as reported by a tick after this command (a previous move's flag is stale)
+            self.run_until(lambda d: d.telemetry.tick != issued and d.arrived, timeout_s)
 
     def jog(self, vx_mm_s: float, vy_mm_s: float) -> None:
         check(lib.gard_fw_jog(self.fw, vx_mm_s, vy_mm_s), "jog")

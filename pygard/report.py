@@ -20,7 +20,11 @@ import json
 import math
 import multiprocessing
 import os
+import pickle
+import shutil
+import signal
 import sys
+import tempfile
 import time
 from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
@@ -32,7 +36,7 @@ from emulator import plant as P
 from . import experiments as E
 from . import outputs, progress
 from . import scenario as S
-from .errors import GardInvalidArgument
+from .errors import GardError, GardInvalidArgument
 
 ROOT = Path(__file__).resolve().parent.parent
 SCENARIOS = ROOT / "scenarios"
@@ -107,37 +111,56 @@ def _scenario(name: str, plant: str, scale: float) -> dict:
     return sc
 
 
-def _run_task(task) -> tuple:
-    """One scenario on one plant (in a worker process): (key, metrics, telemetry or None)."""
+def _run_task(task, booted=None) -> tuple:
+    """One scenario on one plant: (key, metrics, telemetry or None, CPU s, clinical metrics).
+    ``booted``: a copy of the plant's booted device (pygard.scenario.boot) to run on; without
+    it (via device, or no fork) the run boots its own."""
     name, plant, scale, out, via, force, keep = task
     t0 = time.process_time()
     sc = _scenario(name, plant, scale)
-    res = S.run(sc, None if out is None else Path(out), via=via, force=force)
-    CPU_S[(name, plant)] = time.process_time() - t0
+    out = None if out is None else Path(out)
+    if booted is None:
+        res = S.run(sc, out, via=via, force=force)
+    else:
+        res = S.run_on(sc, S.build(sc), booted, out, force=force)
+    cpu = time.process_time() - t0
     # the clinical metrics need the telemetry and the map: computed here, kept without them
     clinical = progress.scenario_metrics(res) if out is not None else None
     tel = res.pop("_telemetry")
     res.pop("_built")
     if keep:  # only what the plots draw
         tel = {k: np.asarray(getattr(tel, k)) for k in ("t_s", "pos_mm", "true_pos_mm", "vel_mm_s", "desired_mm_s")}
-    return (name, plant), res, (tel if keep else None), CPU_S[(name, plant)], clinical
+    return (name, plant), res, (tel if keep else None), cpu, clinical
 
 
 CPU_S: dict = {}   # (name, plant) -> CPU seconds of its run (machine load, not a result)
+BOOT_CPU_S: dict = {}  # (plant, seed) -> CPU seconds of booting the device the plant's runs fork from
 CLINICAL: dict = {}  # (name, plant) -> progress.scenario_metrics of a shown plant's run
 
 
 def _cost(task) -> float:
     """Rough emulated seconds x plant cost, to start the longest first (balance only)."""
     name, plant, scale = task[:3]
-    sc = S.load(SCENARIOS / f"{name}.toml")
     d = _scenario(name, plant, scale)["duration_s"]
-    return (d + 4.0) * (1.7 if "velocity_loop" in P.parse(plant).terms else 1.0)
+    return (d + 1.0) * (1.7 if "velocity_loop" in P.parse(plant).terms else 1.0)
+
+
+def _boot_key(task) -> tuple:
+    """(plant, seed): what the device a task's run starts from depends on (scenario.boot)."""
+    name, plant, scale = task[:3]
+    return plant, int(_scenario(name, plant, scale).get("seed", 1))
 
 
 def run_tasks(tasks, jobs: int, progress=print) -> dict:
-    """Run (name, plant, scale, out, via, force, keep) tasks on ``jobs`` processes (1: here).
-    {(name, plant): (metrics, telemetry)} — the same for any ``jobs``."""
+    """Run (name, plant, scale, out, via, force, keep) tasks on ``jobs`` processes.
+    {(name, plant): (metrics, telemetry)} — the same for any ``jobs``.
+
+    Via hil, the device is booted and homed once per (plant, seed) in this process, and every
+    run is a process forked from it (os.fork: the child's copy of the emulator, the firmware's
+    C memory and the virtual clock is the booted state, bit for bit, whatever the firmware's
+    structures point at), at most ``jobs`` at a time, longest first. The run is then the one
+    scenario.run would give (it boots the same device first; tested). Without fork (or via
+    device) each run boots its own, in a pool of ``jobs`` processes (1: here)."""
     order = sorted(tasks, key=_cost, reverse=True)
     out = {}
     for t in tasks:  # nothing left from an earlier call
@@ -152,6 +175,9 @@ def run_tasks(tasks, jobs: int, progress=print) -> dict:
         progress(f"[{i:3d}/{len(tasks)}] {name} on {plant}: {res['duration_s']:.0f} s emulated, "
                  f"final state {res['final_state']}")
 
+    if hasattr(os, "fork") and all(t[4] == "hil" for t in tasks):
+        _run_forked(order, jobs, done)
+        return out
     if jobs <= 1:
         for i, t in enumerate(order, 1):
             done(i, _run_task(t))
@@ -161,6 +187,81 @@ def run_tasks(tasks, jobs: int, progress=print) -> dict:
         for i, r in enumerate(ex.map(_run_task, order, chunksize=1), 1):
             done(i, r)
     return out
+
+
+def _run_forked(order, jobs: int, done) -> None:
+    """The tasks, each in a child forked from its plant's booted device (booted here, when the
+    first task needing it starts); results come back pickled through a file per child."""
+    booted = {}
+    running = {}   # pid -> (task, result file)
+    tmp = Path(tempfile.mkdtemp(prefix="gard-report-"))
+    finished = 0
+
+    def reap(block: bool) -> None:
+        nonlocal finished
+        while True:
+            for pid in list(running):
+                got, status = os.waitpid(pid, os.WNOHANG)
+                if got == 0:
+                    continue
+                task, path = running.pop(pid)
+                try:
+                    kind, value = pickle.loads(path.read_bytes())
+                except (OSError, EOFError, pickle.UnpicklingError):
+                    raise GardError(f"the run of {task[0]} on {task[1]} ended without a result "
+                                    f"(exit status {status})") from None
+                if kind == "error":
+                    raise value
+                finished += 1
+                done(finished, value)
+                return
+            if not block:
+                return
+            time.sleep(0.005)
+
+    try:
+        for n, task in enumerate(order):
+            while len(running) >= jobs:
+                reap(True)
+            key = _boot_key(task)
+            if key not in booted:   # (while up to jobs - 1 runs go on)
+                t0 = time.process_time()
+                booted[key] = S.boot(P.parse(key[0]), key[1])
+                BOOT_CPU_S[key] = time.process_time() - t0
+            path = tmp / f"{n}.pickle"
+            running[_fork(lambda: _run_task(task, booted[key]), path)] = (task, path)
+        while running:
+            reap(True)
+    finally:
+        for pid in running:      # (an error or an interrupt: the other runs are not wanted)
+            os.kill(pid, signal.SIGKILL)
+            os.waitpid(pid, 0)
+        shutil.rmtree(tmp, ignore_errors=True)
+
+
+def _fork(fn, path: Path) -> int:
+    """Run ``fn()`` in a forked child; its result (or exception) pickled into ``path``."""
+    sys.stdout.flush()
+    sys.stderr.flush()
+    pid = os.fork()
+    if pid:
+        return pid
+    code = 0
+    try:   # the child: never returns into the parent's code
+        try:
+            result = ("ok", fn())
+        except BaseException as e:  # noqa: BLE001 - handed to the parent, which raises it
+            result = ("error", e)
+        try:
+            data = pickle.dumps(result)
+        except Exception:  # an exception that does not pickle: its type and text
+            e = result[1]
+            data = pickle.dumps(("error", GardError(f"{type(e).__name__}: {e}")))
+        path.write_bytes(data)
+    except BaseException:  # noqa: BLE001
+        code = 1
+    finally:
+        os._exit(code)
 
 
 def plan(plant: str = "both", budget: bool = True, via: str = "hil", names=None):
@@ -540,7 +641,9 @@ def _write(rows, results, plants, budget_plants, out: Path, seconds: float, via:
         *[s + "." for s in summary_lines(rows, plants)],
         "",
         f"{len(results)} runs in {seconds:.0f} s wall on {jobs} process{'es' if jobs > 1 else ''} "
-        f"({sum(CPU_S.get(k, 0.0) for k in results):.0f} CPU s in the runs).",
+        f"({sum(CPU_S.get(k, 0.0) for k in results):.0f} CPU s in the runs"
+        + (f", {sum(v for (p, _), v in BOOT_CPU_S.items() if p in (*plants, *budget_plants)):.0f} CPU s booting the "
+           f"{len(plants) + len(budget_plants)} plants' devices they start from" if via == "hil" else "") + ").",
         "",
         "Notes: " + "; ".join(f"{k}: {v}" for k, v in NOTES.items()) + ".",
         "",

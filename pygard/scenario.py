@@ -551,24 +551,53 @@ def run(sc: dict, out_dir: Optional[Path] = None, progress=None, via: str = "hil
         return run_device(sc, out_dir, progress, force=force)
     if via != "hil":
         raise GardInvalidArgument(f"via must be 'hil' or 'device', got {via!r}")
+    built = build(sc)
+    if out_dir is not None:  # refused before the run, not after it
+        outputs.prepare_dir(out_dir, OUTPUTS, force=force)
+    return run_on(sc, built, boot(plant_of(sc), int(sc.get("seed", 1))), out_dir, progress, force)
+
+
+@dataclass
+class Booted:
+    """A device booted, homed and parked at READY_MM (boot()): what every HIL run starts from."""
+
+    dev: object            # pygard.hil.EmulatedDevice, no controller attached
+    boot_s: float          # emulated seconds from power-up to READY
+
+
+def boot(plant, seed: int) -> Booted:
+    """The emulated device of ``plant`` (an emulator.plant.Plant) and ``seed``: powered up,
+    booted, homed and moved to READY_MM, with no controller attached. Everything in it is a
+    function of (plant, seed) alone — no scenario reaches it — so ``gard report`` boots it once
+    per plant and starts each of its runs from a copy (a fork, pygard.report); ``run`` boots it
+    for each run. The two give the same run, bit for bit (tests/test_report.py)."""
     from emulator import plant as P
     from emulator.rig import Rig
 
     from .hil import EmulatedDevice
 
-    built = build(sc)
-    if out_dir is not None:  # refused before the run, not after it
-        outputs.prepare_dir(out_dir, OUTPUTS, force=force)
-    seed = int(sc.get("seed", 1))
-    plant = plant_of(sc)
     rc = P.rig_config(plant, seed)
     rig = Rig(dataclasses.replace(rc, axis_x=dataclasses.replace(rc.axis_x, initial_mm=PARK_MM),
                                   axis_y=dataclasses.replace(rc.axis_y, initial_mm=PARK_MM)))
     # the device configured for the drives it has (their identified lag; the ideal's is known)
     fw = None if plant.drive_identical_to_ideal else {
         "drive_lag_us": P.device_settings(plant, seed)["drive_lag_us"]}
-    dev = EmulatedDevice(rig, built.controller, config=fw)
+    dev = EmulatedDevice(rig, None, config=fw)
     boot_s = dev.boot_and_home()
+    dev.move_to(*READY_MM, speed_mm_s=MOVE_TO_START_MM_S)
+    return Booted(dev, boot_s)
+
+
+def run_on(sc: dict, built: Built, booted: Booted, out_dir: Optional[Path] = None, progress=None,
+           force: bool = False) -> dict:
+    """The HIL run of a built scenario on a booted device (boot(); it is used up): attach the
+    scenario's controller, move to its start, run the mode with its patient and faults,
+    evaluate; metrics.json + telemetry.npz into out_dir when given."""
+    if out_dir is not None:  # refused before the run, not after it
+        outputs.prepare_dir(out_dir, OUTPUTS, force=force)
+    dev = booted.dev
+    rig = dev.rig
+    dev.attach(built.controller)
     dev.move_to(*built.start, speed_mm_s=MOVE_TO_START_MM_S)
     t0_us = rig.now_us()
     rig.set_patient(make_patient(sc, built, t0_us / 1e6))
@@ -578,8 +607,8 @@ def run(sc: dict, out_dir: Optional[Path] = None, progress=None, via: str = "hil
         progress(f"{sc['name']}: running {sc['duration_s']} s of {sc['mode']['name']}")
     tel = dev.record(float(sc["duration_s"]))
     res = evaluate(sc, built, tel, rig)
-    res.update({"name": sc["name"], "plant": plant.spec, "boot_and_home_s": boot_s, "final_state": dev.state,
-                "faults": dev.faults[0]})
+    res.update({"name": sc["name"], "plant": plant_of(sc).spec, "boot_and_home_s": booted.boot_s,
+                "final_state": dev.state, "faults": dev.faults[0]})
     if out_dir is not None:
         _write_outputs(out_dir, force, res,
                        lambda f: np.savez_compressed(f, **{k: getattr(tel, k) for k in tel.__dataclass_fields__}))
@@ -640,9 +669,11 @@ class _DeviceTelemetry:
 
 
 # HIL runs start with the device parked near its home corner (the homing seek takes 0.5 s,
-# not 5 s from the emulator's default 100 mm) and travel to the start at close to v_max:
-# a report runs 19 scenarios on up to 9 plants, and the boot is not what it measures.
+# not 5 s from the emulator's default 100 mm), then travel to the workspace's centre (READY_MM,
+# where boot() leaves it) and from there to the scenario's start, at close to v_max: a report
+# runs 19 scenarios on up to 9 plants, and the boot is not what it measures.
 PARK_MM = 10.0
+READY_MM = E.CENTER
 MOVE_TO_START_MM_S = 150.0
 DEVICE_GRID = (2600, 2200, 0.25)  # the emulated controller's map: 650 x 550 mm at 0.25 mm
 # ControlParams fields the device takes over SDO under the same names (0x2100)
