@@ -38,7 +38,7 @@ def _cmd_report(a) -> int:
     from . import report
 
     return report.main(a.out, quick=a.quick, via=a.via, force=a.force, plant=a.plant, budget=not a.no_budget,
-                       jobs=a.jobs)
+                       jobs=a.jobs, docs=a.docs)
 
 
 # `gard device record` collects the telemetry stream into memory (100 Hz x
@@ -163,6 +163,9 @@ def build_parser() -> argparse.ArgumentParser:
     rp.add_argument("--no-budget", action="store_true", help="skip the error budget (one run per imperfection)")
     rp.add_argument("--jobs", type=int, default=None,
                     help="parallel processes (default: the CPU count); results are the same for any number")
+    rp.add_argument("--docs", default=None, metavar="FILE",
+                    help="also write the findings (table, budget) into FILE between its 'gard report --docs' "
+                         "marker lines (docs/experiments.md); needs the whole report with the budget")
     rp.set_defaults(func=_cmd_report)
     dv = sub.add_parser("device", help="talk to a GARD controller over CANopen (any python-can interface)")
     dv.add_argument("action", choices=["status", "home", "upload", "run", "halt", "reset", "estop", "tare",

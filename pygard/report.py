@@ -293,12 +293,21 @@ def _dirname(plant: str) -> str:
 
 
 def run_all(out_dir: Path, quick: bool = False, progress=print, via: str = "hil", force: bool = False,
-            plant: str = "both", budget: bool = True, jobs=None, names=None, scale=None) -> list:
+            plant: str = "both", budget: bool = True, jobs=None, names=None, scale=None, docs=None) -> list:
+    """The report into ``out_dir``; with ``docs`` (a file with the DOCS_BEGIN / DOCS_END lines,
+    docs/experiments.md) its findings also go into that file, between those lines. Every refusal
+    comes before the first run."""
     plants, budget_plants, names = plan(plant, budget, via, names)
     scale = (QUICK_SCALE if quick else 1.0) if scale is None else float(scale)
     jobs = (os.cpu_count() or 1) if jobs is None else int(jobs)
     if jobs < 1:
         raise GardInvalidArgument(f"--jobs must be >= 1, got {jobs}")
+    if docs is not None:
+        if not budget_plants or scale != 1.0 or names != sorted({r[0] for r in ROWS}):
+            raise GardInvalidArgument("--docs records the whole report: every scenario at full length on both "
+                                      "plants with the error budget (no --quick, --plant or --no-budget)")
+        docs = Path(docs)
+        _doc_parts(docs)
     # every output is refused before the first run (links, or existing without force)
     out_dir = outputs.prepare_dir(out_dir, ["report.md", "results.json", *PLOTS, *map(_dirname, plants)], force=force)
     for p in plants:
@@ -310,7 +319,13 @@ def run_all(out_dir: Path, quick: bool = False, progress=print, via: str = "hil"
     results = run_tasks(tasks, jobs, progress)
     rows = make_rows(results, plants, budget_plants, names)
     pngs = _plots(results, rows, plants, out_dir, scale)
-    _write(rows, results, plants, budget_plants, out_dir, time.time() - t0, via, jobs, pngs)
+    seconds = time.time() - t0
+    _write(rows, results, plants, budget_plants, out_dir, seconds, via, jobs, pngs)
+    if docs is not None:
+        write_docs(docs, [f"`gard report --docs` of {time.strftime('%Y-%m-%d', time.gmtime())} (seed 1; the same "
+                          f"numbers on any machine and for any --jobs):", "",
+                          *findings(rows, plants, budget_plants, run_line(results, seconds, jobs, via, plants,
+                                                                          budget_plants), level="###")])
     return rows
 
 
@@ -613,6 +628,88 @@ def _save(fig, path: Path) -> str:
 
 
 # -- writing -------------------------------------------------------------------------------------
+def run_line(results, seconds: float, jobs: int, via: str, plants, budget_plants) -> str:
+    """How many runs, how long (machine load, not a result)."""
+    shown = (*plants, *budget_plants)
+    boot = sum(v for (p, _), v in BOOT_CPU_S.items() if p in shown)
+    return (f"{len(results)} runs in {seconds:.0f} s wall on {jobs} process{'es' if jobs > 1 else ''} "
+            f"({sum(CPU_S.get(k, 0.0) for k in results):.0f} CPU s in the runs"
+            + (f", {boot:.0f} CPU s booting the {len(shown)} plants' devices they start from" if via == "hil" else "")
+            + ").")
+
+
+def findings(rows, plants, budget_plants, runs: str, pngs=(), level: str = "##") -> list:
+    """The report's findings as Markdown lines: the table on the plants shown, the summary lines
+    (they count the rows above them), what is not modelled where the hardware plant is far below
+    the paper, and the error budget. report.md has them, and docs/experiments.md (``--docs``)."""
+    md = [table(rows, list(plants)),
+          "",
+          *[s + "." for s in summary_lines(rows, plants)],
+          "",
+          runs,
+          "",
+          "Notes: " + "; ".join(f"{k}: {v}" for k, v in NOTES.items()) + ".",
+          ""]
+    far = [r for r in rows if r.get("not_modelled")]
+    if far:
+        md += [f"{level} Where the hardware plant is still far below the paper",
+               "",
+               f"These figures are better than the paper's by more than a factor {FAR_BELOW:g} even on the",
+               "hardware plant; what the emulation does not model:",
+               ""]
+        seen = {}
+        for r in far:
+            seen.setdefault(r["not_modelled"], []).append(r["what"])
+        for text, whats in seen.items():
+            md.append(f"- {', '.join(whats)}: {text}.")
+        md.append("")
+    if any("budget" in r for r in rows):
+        md += [f"{level} Error budget",
+               "",
+               "Each imperfection switched on alone on the ideal plant (`ideal+<name>`): how much worse",
+               "than the ideal plant's figure it makes each one (in the row's unit; R^2: its loss).",
+               "*why*: the largest contributions. The sum of the parts need not be the hardware figure",
+               "(they interact: e.g. the encoder's velocity noise drives the PI loop).",
+               "",
+               budget_table(rows),
+               "",
+               "At the handle (mm rows): the same budget on the handle's true position.",
+               "",
+               handle_budget_table(rows),
+               "",
+               *(["![Error budget](error_budget.png)"] if "error_budget.png" in pngs else []),
+               ""]
+    elif not budget_plants:
+        md += ["Error budget: not run here (`gard report --plant both` via hil without `--no-budget` runs",
+               "each imperfection alone; docs/experiments.md has its figures).", ""]
+    return md
+
+
+# docs/experiments.md's generated part lies between these lines (gard report --docs)
+DOCS_BEGIN = "<!-- begin: generated by gard report --docs (do not edit by hand) -->"
+DOCS_END = "<!-- end: generated by gard report --docs -->"
+MAX_DOC_BYTES = 1 << 20
+
+
+def _doc_parts(path: Path) -> tuple:
+    """(text before and including the begin marker, text from the end marker on) of a doc."""
+    from . import inputs
+
+    text = inputs.read_bounded(path, MAX_DOC_BYTES, "--docs").decode("utf-8", errors="strict")
+    if text.count(DOCS_BEGIN) != 1 or text.count(DOCS_END) != 1 or text.index(DOCS_BEGIN) > text.index(DOCS_END):
+        raise GardInvalidArgument(f"--docs {path}: needs one line {DOCS_BEGIN!r} and after it one line "
+                                  f"{DOCS_END!r} (the generated part goes between them)")
+    i = text.index(DOCS_BEGIN) + len(DOCS_BEGIN)
+    return text[:i], text[text.index(DOCS_END):]
+
+
+def write_docs(path: Path, lines: list) -> None:
+    """Replace the generated part of ``path`` with ``lines``; the rest stays as it is."""
+    head, tail = _doc_parts(path)
+    outputs.write_bytes(path, (head + "\n" + "\n".join(lines).strip("\n") + "\n" + tail).encode(), force=True,
+                        what="--docs")
+
+
 def _write(rows, results, plants, budget_plants, out: Path, seconds: float, via: str, jobs: int,
            pngs=()) -> None:
     summary = {f"{name}@{p}": res for (name, p), (res, _) in results.items()}
@@ -636,50 +733,9 @@ def _write(rows, results, plants, budget_plants, out: Path, seconds: float, via:
         "encoders). *At the handle*: the same on the handle's true position, which the encoders",
         "do not see (lead error, backlash, compliance).",
         "",
-        table(rows, list(plants)),
-        "",
-        *[s + "." for s in summary_lines(rows, plants)],
-        "",
-        f"{len(results)} runs in {seconds:.0f} s wall on {jobs} process{'es' if jobs > 1 else ''} "
-        f"({sum(CPU_S.get(k, 0.0) for k in results):.0f} CPU s in the runs"
-        + (f", {sum(v for (p, _), v in BOOT_CPU_S.items() if p in (*plants, *budget_plants)):.0f} CPU s booting the "
-           f"{len(plants) + len(budget_plants)} plants' devices they start from" if via == "hil" else "") + ").",
-        "",
-        "Notes: " + "; ".join(f"{k}: {v}" for k, v in NOTES.items()) + ".",
-        "",
     ]
-    far = [r for r in rows if r.get("not_modelled")]
-    if far:
-        md += ["## Where the hardware plant is still far below the paper",
-               "",
-               f"These figures are better than the paper's by more than a factor {FAR_BELOW:g} even on the",
-               "hardware plant; what the emulation does not model:",
-               ""]
-        seen = {}
-        for r in far:
-            seen.setdefault(r["not_modelled"], []).append(r["what"])
-        for text, whats in seen.items():
-            md.append(f"- {', '.join(whats)}: {text}.")
-        md.append("")
-    if any("budget" in r for r in rows):
-        md += ["## Error budget",
-               "",
-               "Each imperfection switched on alone on the ideal plant (`ideal+<name>`): how much worse",
-               "than the ideal plant's figure it makes each one (in the row's unit; R^2: its loss).",
-               "*why*: the largest contributions. The sum of the parts need not be the hardware figure",
-               "(they interact: e.g. the encoder's velocity noise drives the PI loop).",
-               "",
-               budget_table(rows),
-               "",
-               "At the handle (mm rows): the same budget on the handle's true position.",
-               "",
-               handle_budget_table(rows),
-               "",
-               *(["![Error budget](error_budget.png)"] if "error_budget.png" in pngs else []),
-               ""]
-    elif not budget_plants:
-        md += ["Error budget: not run here (`gard report --plant both` via hil without `--no-budget` runs",
-               "each imperfection alone; docs/experiments.md has its figures).", ""]
+    md += findings(rows, plants, budget_plants, run_line(results, seconds, jobs, via, plants, budget_plants),
+                   pngs)
     md += ["## Drives identified (x axis, `emulator.plant.identify`)",
            "",
            "| plant | loop bandwidth (Hz) | 0x606C lag behind a ramp (us) | extra stopping lag (ms) |",
@@ -709,9 +765,9 @@ def _write(rows, results, plants, budget_plants, out: Path, seconds: float, via:
 
 
 def main(out: str = "out/report", quick: bool = False, via: str = "hil", force: bool = False,
-         plant: str = "both", budget: bool = True, jobs=None) -> int:
+         plant: str = "both", budget: bool = True, jobs=None, docs=None) -> int:
     rows = run_all(Path(out), quick=quick, progress=lambda s: print(s, flush=True), via=via, force=force,
-                   plant=plant, budget=budget, jobs=jobs)
+                   plant=plant, budget=budget, jobs=jobs, docs=docs)
     plants = list(rows[0]["plants"]) if rows else []
     print()
     print(table(rows, plants))

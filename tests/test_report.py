@@ -2,6 +2,7 @@
 model, deterministic numbers for a seed, parallel runs identical to a serial run; gard demo's
 summary counts what it shows; the --plant options of gard sim and gard report."""
 import json
+import os
 import re
 
 import numpy as np
@@ -11,6 +12,7 @@ from emulator import plant as P
 from pygard import report as R
 from pygard import scenario
 from pygard.cli import main
+from pygard.errors import GardInvalidArgument
 
 SMALL = 0.1   # scenario durations x this (at least 2 s): the checks are of the report, not the figures
 
@@ -20,8 +22,8 @@ def _metrics(results):
 
 
 def test_parallel_runs_give_what_a_serial_run_gives():
-    """Scenarios on both plants in 2 processes and in this one: bit for bit the same metrics
-    (every run is a function of its scenario, plant and seed alone)."""
+    """Scenarios on both plants in 2 processes and in 1: bit for bit the same metrics (every
+    run is a function of its scenario, plant and seed alone)."""
     tasks = [(n, p, SMALL, None, "hil", False, False) for n in ("transparent_30kg", "aan_hard_hand_3p8N")
              for p in ("ideal", "hardware")]
     serial = R.run_tasks(tasks, 1, progress=lambda s: None)
@@ -29,6 +31,52 @@ def test_parallel_runs_give_what_a_serial_run_gives():
     assert _metrics(serial) == _metrics(parallel)
     # ... and the plants differ (the comparison above can fail)
     assert _metrics(serial)[("transparent_30kg", "ideal")] != _metrics(serial)[("transparent_30kg", "hardware")]
+
+
+def test_a_run_forked_from_the_booted_device_is_the_run_that_boots_its_own():
+    """gard report boots each plant's device once and forks every run from it; scenario.run
+    boots for its run. The same metrics and telemetry, bit for bit — also for the second run
+    forked from the same booted device (the first left it as it was)."""
+    names = ("aan_hard_circle_7p7N", "transparent_5kg")
+    tasks = [(n, p, SMALL, None, "hil", False, True) for n in names for p in ("ideal", "hardware")]
+    forked = R.run_tasks(tasks, 1, progress=lambda s: None)
+    assert {p for (_, p) in R.BOOT_CPU_S} >= {"ideal", "hardware"}
+    for n in names:
+        for p in ("ideal", "hardware"):
+            own = scenario.run(R._scenario(n, p, SMALL))
+            tel = own.pop("_telemetry")
+            own.pop("_built")
+            res, kept = forked[(n, p)]
+            assert json.dumps(res, sort_keys=True, default=float) == json.dumps(own, sort_keys=True, default=float)
+            for k, v in kept.items():
+                assert np.array_equal(v, getattr(tel, k)), (n, p, k)
+
+
+def test_an_error_in_a_forked_run_is_raised_here_and_stops_the_others(monkeypatch):
+    from pygard.errors import GardStateError
+
+    def fails(sc, *a, **k):
+        raise GardStateError(f"{sc['name']}: no such luck")
+
+    monkeypatch.setattr(scenario, "run_on", fails)
+    tasks = [(n, "ideal", SMALL, None, "hil", False, False) for n in ("transparent_5kg", "transparent_10kg")]
+    with pytest.raises(GardStateError, match="no such luck"):
+        R.run_tasks(tasks, 2, progress=lambda s: None)
+    with pytest.raises(ChildProcessError):   # no run left behind
+        os.waitpid(-1, os.WNOHANG)
+
+
+def test_docs_get_the_findings_between_their_markers_and_nothing_else(tmp_path):
+    doc = tmp_path / "experiments.md"
+    doc.write_text("# Title\n\nprose\n")
+    with pytest.raises(GardInvalidArgument, match="needs one line"):   # refused before any run
+        R.run_all(tmp_path / "r", progress=lambda s: None, docs=doc)
+    assert not (tmp_path / "r").exists()
+    with pytest.raises(GardInvalidArgument, match="the whole report"):
+        R.run_all(tmp_path / "r", progress=lambda s: None, docs=doc, quick=True)
+    doc.write_text(f"# Title\n\nbefore\n{R.DOCS_BEGIN}\nold table\n{R.DOCS_END}\nafter\n")
+    R.write_docs(doc, ["| new | table |", ""])
+    assert doc.read_text() == f"# Title\n\nbefore\n{R.DOCS_BEGIN}\n| new | table |\n{R.DOCS_END}\nafter\n"
 
 
 def test_hardware_numbers_are_deterministic_for_a_seed_and_change_with_it():
