@@ -192,6 +192,7 @@ def run_tasks(tasks, jobs: int, progress=print) -> dict:
 def _run_forked(order, jobs: int, done) -> None:
     """The tasks, each in a child forked from its plant's booted device (booted here, when the
     first task needing it starts); results come back pickled through a file per child."""
+    _import_what_runs_import()
     booted = {}
     running = {}   # pid -> (task, result file)
     tmp = Path(tempfile.mkdtemp(prefix="gard-report-"))
@@ -237,6 +238,16 @@ def _run_forked(order, jobs: int, done) -> None:
             os.kill(pid, signal.SIGKILL)
             os.waitpid(pid, 0)
         shutil.rmtree(tmp, ignore_errors=True)
+
+
+def _import_what_runs_import() -> None:
+    """Import here what a run imports on first use — the metrics' scipy (pygard.metrics), the
+    store's telemetry rate (progress.scenario_metrics) — so that the forked runs inherit it:
+    imported in each child it cost ~3 CPU s per run (as much as a run of the ideal plant)."""
+    import scipy.signal  # noqa: F401
+    import scipy.spatial  # noqa: F401
+
+    from .store import telemetry  # noqa: F401
 
 
 def _fork(fn, path: Path) -> int:
