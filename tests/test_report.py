@@ -40,7 +40,7 @@ def test_a_run_forked_from_the_booted_device_is_the_run_that_boots_its_own():
     names = ("aan_hard_circle_7p7N", "transparent_5kg")
     tasks = [(n, p, SMALL, None, "hil", False, True) for n in names for p in ("ideal", "hardware")]
     forked = R.run_tasks(tasks, 1, progress=lambda s: None)
-    assert {p for (_, p) in R.BOOT_CPU_S} >= {"ideal", "hardware"}
+    assert {p for (p, _) in R.BOOT_CPU_S} >= {"ideal", "hardware"}
     for n in names:
         for p in ("ideal", "hardware"):
             own = scenario.run(R._scenario(n, p, SMALL))
