@@ -7,6 +7,6 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 bash scripts/setup.sh
-# Both plants side by side; the error budget (each imperfection alone: 7 x 19 more runs,
-# ~10 min on 2 cores) is `gard report` without --no-budget (docs/experiments.md has its figures).
+# Both plants side by side; the error budget (each imperfection alone: 7 x 19 more runs, about
+# 4 x the main job's CPU) is `gard report --docs docs/experiments.md` (it writes its figures there).
 exec .venv/bin/gard report -o out/report --force --no-budget "$@"   # the main job makes the report anew
