@@ -20,7 +20,11 @@ import json
 import math
 import multiprocessing
 import os
+import pickle
+import shutil
+import signal
 import sys
+import tempfile
 import time
 from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
@@ -32,7 +36,7 @@ from emulator import plant as P
 from . import experiments as E
 from . import outputs, progress
 from . import scenario as S
-from .errors import GardInvalidArgument
+from .errors import GardError, GardInvalidArgument
 
 ROOT = Path(__file__).resolve().parent.parent
 SCENARIOS = ROOT / "scenarios"
@@ -107,37 +111,56 @@ def _scenario(name: str, plant: str, scale: float) -> dict:
     return sc
 
 
-def _run_task(task) -> tuple:
-    """One scenario on one plant (in a worker process): (key, metrics, telemetry or None)."""
+def _run_task(task, booted=None) -> tuple:
+    """One scenario on one plant: (key, metrics, telemetry or None, CPU s, clinical metrics).
+    ``booted``: a copy of the plant's booted device (pygard.scenario.boot) to run on; without
+    it (via device, or no fork) the run boots its own."""
     name, plant, scale, out, via, force, keep = task
     t0 = time.process_time()
     sc = _scenario(name, plant, scale)
-    res = S.run(sc, None if out is None else Path(out), via=via, force=force)
-    CPU_S[(name, plant)] = time.process_time() - t0
+    out = None if out is None else Path(out)
+    if booted is None:
+        res = S.run(sc, out, via=via, force=force)
+    else:
+        res = S.run_on(sc, S.build(sc), booted, out, force=force)
+    cpu = time.process_time() - t0
     # the clinical metrics need the telemetry and the map: computed here, kept without them
     clinical = progress.scenario_metrics(res) if out is not None else None
     tel = res.pop("_telemetry")
     res.pop("_built")
     if keep:  # only what the plots draw
         tel = {k: np.asarray(getattr(tel, k)) for k in ("t_s", "pos_mm", "true_pos_mm", "vel_mm_s", "desired_mm_s")}
-    return (name, plant), res, (tel if keep else None), CPU_S[(name, plant)], clinical
+    return (name, plant), res, (tel if keep else None), cpu, clinical
 
 
 CPU_S: dict = {}   # (name, plant) -> CPU seconds of its run (machine load, not a result)
+BOOT_CPU_S: dict = {}  # (plant, seed) -> CPU seconds of booting the device the plant's runs fork from
 CLINICAL: dict = {}  # (name, plant) -> progress.scenario_metrics of a shown plant's run
 
 
 def _cost(task) -> float:
     """Rough emulated seconds x plant cost, to start the longest first (balance only)."""
     name, plant, scale = task[:3]
-    sc = S.load(SCENARIOS / f"{name}.toml")
     d = _scenario(name, plant, scale)["duration_s"]
-    return (d + 4.0) * (1.7 if "velocity_loop" in P.parse(plant).terms else 1.0)
+    return (d + 1.0) * (1.7 if "velocity_loop" in P.parse(plant).terms else 1.0)
+
+
+def _boot_key(task) -> tuple:
+    """(plant, seed): what the device a task's run starts from depends on (scenario.boot)."""
+    name, plant, scale = task[:3]
+    return plant, int(_scenario(name, plant, scale).get("seed", 1))
 
 
 def run_tasks(tasks, jobs: int, progress=print) -> dict:
-    """Run (name, plant, scale, out, via, force, keep) tasks on ``jobs`` processes (1: here).
-    {(name, plant): (metrics, telemetry)} — the same for any ``jobs``."""
+    """Run (name, plant, scale, out, via, force, keep) tasks on ``jobs`` processes.
+    {(name, plant): (metrics, telemetry)} — the same for any ``jobs``.
+
+    Via hil, the device is booted and homed once per (plant, seed) in this process, and every
+    run is a process forked from it (os.fork: the child's copy of the emulator, the firmware's
+    C memory and the virtual clock is the booted state, bit for bit, whatever the firmware's
+    structures point at), at most ``jobs`` at a time, longest first. The run is then the one
+    scenario.run would give (it boots the same device first; tested). Without fork (or via
+    device) each run boots its own, in a pool of ``jobs`` processes (1: here)."""
     order = sorted(tasks, key=_cost, reverse=True)
     out = {}
     for t in tasks:  # nothing left from an earlier call
@@ -152,6 +175,9 @@ def run_tasks(tasks, jobs: int, progress=print) -> dict:
         progress(f"[{i:3d}/{len(tasks)}] {name} on {plant}: {res['duration_s']:.0f} s emulated, "
                  f"final state {res['final_state']}")
 
+    if hasattr(os, "fork") and all(t[4] == "hil" for t in tasks):
+        _run_forked(order, jobs, done)
+        return out
     if jobs <= 1:
         for i, t in enumerate(order, 1):
             done(i, _run_task(t))
@@ -161,6 +187,92 @@ def run_tasks(tasks, jobs: int, progress=print) -> dict:
         for i, r in enumerate(ex.map(_run_task, order, chunksize=1), 1):
             done(i, r)
     return out
+
+
+def _run_forked(order, jobs: int, done) -> None:
+    """The tasks, each in a child forked from its plant's booted device (booted here, when the
+    first task needing it starts); results come back pickled through a file per child."""
+    _import_what_runs_import()
+    booted = {}
+    running = {}   # pid -> (task, result file)
+    tmp = Path(tempfile.mkdtemp(prefix="gard-report-"))
+    finished = 0
+
+    def reap(block: bool) -> None:
+        nonlocal finished
+        while True:
+            for pid in list(running):
+                got, status = os.waitpid(pid, os.WNOHANG)
+                if got == 0:
+                    continue
+                task, path = running.pop(pid)
+                try:
+                    kind, value = pickle.loads(path.read_bytes())
+                except (OSError, EOFError, pickle.UnpicklingError):
+                    raise GardError(f"the run of {task[0]} on {task[1]} ended without a result "
+                                    f"(exit status {status})") from None
+                if kind == "error":
+                    raise value
+                finished += 1
+                done(finished, value)
+                return
+            if not block:
+                return
+            time.sleep(0.005)
+
+    try:
+        for n, task in enumerate(order):
+            while len(running) >= jobs:
+                reap(True)
+            key = _boot_key(task)
+            if key not in booted:   # (while up to jobs - 1 runs go on)
+                t0 = time.process_time()
+                booted[key] = S.boot(P.parse(key[0]), key[1])
+                BOOT_CPU_S[key] = time.process_time() - t0
+            path = tmp / f"{n}.pickle"
+            running[_fork(lambda: _run_task(task, booted[key]), path)] = (task, path)
+        while running:
+            reap(True)
+    finally:
+        for pid in running:      # (an error or an interrupt: the other runs are not wanted)
+            os.kill(pid, signal.SIGKILL)
+            os.waitpid(pid, 0)
+        shutil.rmtree(tmp, ignore_errors=True)
+
+
+def _import_what_runs_import() -> None:
+    """Import here what a run imports on first use — the metrics' scipy (pygard.metrics), the
+    store's telemetry rate (progress.scenario_metrics) — so that the forked runs inherit it:
+    imported in each child it cost ~3 CPU s per run (as much as a run of the ideal plant)."""
+    import scipy.signal  # noqa: F401
+    import scipy.spatial  # noqa: F401
+
+    from .store import telemetry  # noqa: F401
+
+
+def _fork(fn, path: Path) -> int:
+    """Run ``fn()`` in a forked child; its result (or exception) pickled into ``path``."""
+    sys.stdout.flush()
+    sys.stderr.flush()
+    pid = os.fork()
+    if pid:
+        return pid
+    code = 0
+    try:   # the child: never returns into the parent's code
+        try:
+            result = ("ok", fn())
+        except BaseException as e:  # noqa: BLE001 - handed to the parent, which raises it
+            result = ("error", e)
+        try:
+            data = pickle.dumps(result)
+        except Exception:  # an exception that does not pickle: its type and text
+            e = result[1]
+            data = pickle.dumps(("error", GardError(f"{type(e).__name__}: {e}")))
+        path.write_bytes(data)
+    except BaseException:  # noqa: BLE001
+        code = 1
+    finally:
+        os._exit(code)
 
 
 def plan(plant: str = "both", budget: bool = True, via: str = "hil", names=None):
@@ -192,12 +304,21 @@ def _dirname(plant: str) -> str:
 
 
 def run_all(out_dir: Path, quick: bool = False, progress=print, via: str = "hil", force: bool = False,
-            plant: str = "both", budget: bool = True, jobs=None, names=None, scale=None) -> list:
+            plant: str = "both", budget: bool = True, jobs=None, names=None, scale=None, docs=None) -> list:
+    """The report into ``out_dir``; with ``docs`` (a file with the DOCS_BEGIN / DOCS_END lines,
+    docs/experiments.md) its findings also go into that file, between those lines. Every refusal
+    comes before the first run."""
     plants, budget_plants, names = plan(plant, budget, via, names)
     scale = (QUICK_SCALE if quick else 1.0) if scale is None else float(scale)
     jobs = (os.cpu_count() or 1) if jobs is None else int(jobs)
     if jobs < 1:
         raise GardInvalidArgument(f"--jobs must be >= 1, got {jobs}")
+    if docs is not None:
+        if not budget_plants or scale != 1.0 or names != sorted({r[0] for r in ROWS}):
+            raise GardInvalidArgument("--docs records the whole report: every scenario at full length on both "
+                                      "plants with the error budget (no --quick, --plant or --no-budget)")
+        docs = Path(docs)
+        _doc_parts(docs)
     # every output is refused before the first run (links, or existing without force)
     out_dir = outputs.prepare_dir(out_dir, ["report.md", "results.json", *PLOTS, *map(_dirname, plants)], force=force)
     for p in plants:
@@ -209,7 +330,13 @@ def run_all(out_dir: Path, quick: bool = False, progress=print, via: str = "hil"
     results = run_tasks(tasks, jobs, progress)
     rows = make_rows(results, plants, budget_plants, names)
     pngs = _plots(results, rows, plants, out_dir, scale)
-    _write(rows, results, plants, budget_plants, out_dir, time.time() - t0, via, jobs, pngs)
+    seconds = time.time() - t0
+    _write(rows, results, plants, budget_plants, out_dir, seconds, via, jobs, pngs)
+    if docs is not None:
+        write_docs(docs, [f"`gard report --docs` of {time.strftime('%Y-%m-%d', time.gmtime())} (seed 1; the same "
+                          f"numbers on any machine and for any --jobs):", "",
+                          *findings(rows, plants, budget_plants, run_line(results, seconds, jobs, via, plants,
+                                                                          budget_plants), level="###")])
     return rows
 
 
@@ -512,6 +639,88 @@ def _save(fig, path: Path) -> str:
 
 
 # -- writing -------------------------------------------------------------------------------------
+def run_line(results, seconds: float, jobs: int, via: str, plants, budget_plants) -> str:
+    """How many runs, how long (machine load, not a result)."""
+    shown = (*plants, *budget_plants)
+    boot = sum(v for (p, _), v in BOOT_CPU_S.items() if p in shown)
+    return (f"{len(results)} runs in {seconds:.0f} s wall on {jobs} process{'es' if jobs > 1 else ''} "
+            f"({sum(CPU_S.get(k, 0.0) for k in results):.0f} CPU s in the runs"
+            + (f", {boot:.0f} CPU s booting the {len(shown)} plants' devices they start from" if via == "hil" else "")
+            + ").")
+
+
+def findings(rows, plants, budget_plants, runs: str, pngs=(), level: str = "##") -> list:
+    """The report's findings as Markdown lines: the table on the plants shown, the summary lines
+    (they count the rows above them), what is not modelled where the hardware plant is far below
+    the paper, and the error budget. report.md has them, and docs/experiments.md (``--docs``)."""
+    md = [table(rows, list(plants)),
+          "",
+          *[s + "." for s in summary_lines(rows, plants)],
+          "",
+          runs,
+          "",
+          "Notes: " + "; ".join(f"{k}: {v}" for k, v in NOTES.items()) + ".",
+          ""]
+    far = [r for r in rows if r.get("not_modelled")]
+    if far:
+        md += [f"{level} Where the hardware plant is still far below the paper",
+               "",
+               f"These figures are better than the paper's by more than a factor {FAR_BELOW:g} even on the",
+               "hardware plant; what the emulation does not model:",
+               ""]
+        seen = {}
+        for r in far:
+            seen.setdefault(r["not_modelled"], []).append(r["what"])
+        for text, whats in seen.items():
+            md.append(f"- {', '.join(whats)}: {text}.")
+        md.append("")
+    if any("budget" in r for r in rows):
+        md += [f"{level} Error budget",
+               "",
+               "Each imperfection switched on alone on the ideal plant (`ideal+<name>`): how much worse",
+               "than the ideal plant's figure it makes each one (in the row's unit; R^2: its loss).",
+               "*why*: the largest contributions. The sum of the parts need not be the hardware figure",
+               "(they interact: e.g. the encoder's velocity noise drives the PI loop).",
+               "",
+               budget_table(rows),
+               "",
+               "At the handle (mm rows): the same budget on the handle's true position.",
+               "",
+               handle_budget_table(rows),
+               "",
+               *(["![Error budget](error_budget.png)"] if "error_budget.png" in pngs else []),
+               ""]
+    elif not budget_plants:
+        md += ["Error budget: not run here (`gard report --plant both` via hil without `--no-budget` runs",
+               "each imperfection alone; docs/experiments.md has its figures).", ""]
+    return md
+
+
+# docs/experiments.md's generated part lies between these lines (gard report --docs)
+DOCS_BEGIN = "<!-- begin: generated by gard report --docs (do not edit by hand) -->"
+DOCS_END = "<!-- end: generated by gard report --docs -->"
+MAX_DOC_BYTES = 1 << 20
+
+
+def _doc_parts(path: Path) -> tuple:
+    """(text before and including the begin marker, text from the end marker on) of a doc."""
+    from . import inputs
+
+    text = inputs.read_bounded(path, MAX_DOC_BYTES, "--docs").decode("utf-8", errors="strict")
+    if text.count(DOCS_BEGIN) != 1 or text.count(DOCS_END) != 1 or text.index(DOCS_BEGIN) > text.index(DOCS_END):
+        raise GardInvalidArgument(f"--docs {path}: needs one line {DOCS_BEGIN!r} and after it one line "
+                                  f"{DOCS_END!r} (the generated part goes between them)")
+    i = text.index(DOCS_BEGIN) + len(DOCS_BEGIN)
+    return text[:i], text[text.index(DOCS_END):]
+
+
+def write_docs(path: Path, lines: list) -> None:
+    """Replace the generated part of ``path`` with ``lines``; the rest stays as it is."""
+    head, tail = _doc_parts(path)
+    outputs.write_bytes(path, (head + "\n" + "\n".join(lines).strip("\n") + "\n" + tail).encode(), force=True,
+                        what="--docs")
+
+
 def _write(rows, results, plants, budget_plants, out: Path, seconds: float, via: str, jobs: int,
            pngs=()) -> None:
     summary = {f"{name}@{p}": res for (name, p), (res, _) in results.items()}
@@ -535,48 +744,9 @@ def _write(rows, results, plants, budget_plants, out: Path, seconds: float, via:
         "encoders). *At the handle*: the same on the handle's true position, which the encoders",
         "do not see (lead error, backlash, compliance).",
         "",
-        table(rows, list(plants)),
-        "",
-        *[s + "." for s in summary_lines(rows, plants)],
-        "",
-        f"{len(results)} runs in {seconds:.0f} s wall on {jobs} process{'es' if jobs > 1 else ''} "
-        f"({sum(CPU_S.get(k, 0.0) for k in results):.0f} CPU s in the runs).",
-        "",
-        "Notes: " + "; ".join(f"{k}: {v}" for k, v in NOTES.items()) + ".",
-        "",
     ]
-    far = [r for r in rows if r.get("not_modelled")]
-    if far:
-        md += ["## Where the hardware plant is still far below the paper",
-               "",
-               f"These figures are better than the paper's by more than a factor {FAR_BELOW:g} even on the",
-               "hardware plant; what the emulation does not model:",
-               ""]
-        seen = {}
-        for r in far:
-            seen.setdefault(r["not_modelled"], []).append(r["what"])
-        for text, whats in seen.items():
-            md.append(f"- {', '.join(whats)}: {text}.")
-        md.append("")
-    if any("budget" in r for r in rows):
-        md += ["## Error budget",
-               "",
-               "Each imperfection switched on alone on the ideal plant (`ideal+<name>`): how much worse",
-               "than the ideal plant's figure it makes each one (in the row's unit; R^2: its loss).",
-               "*why*: the largest contributions. The sum of the parts need not be the hardware figure",
-               "(they interact: e.g. the encoder's velocity noise drives the PI loop).",
-               "",
-               budget_table(rows),
-               "",
-               "At the handle (mm rows): the same budget on the handle's true position.",
-               "",
-               handle_budget_table(rows),
-               "",
-               *(["![Error budget](error_budget.png)"] if "error_budget.png" in pngs else []),
-               ""]
-    elif not budget_plants:
-        md += ["Error budget: not run here (`gard report --plant both` via hil without `--no-budget` runs",
-               "each imperfection alone; docs/experiments.md has its figures).", ""]
+    md += findings(rows, plants, budget_plants, run_line(results, seconds, jobs, via, plants, budget_plants),
+                   pngs)
     md += ["## Drives identified (x axis, `emulator.plant.identify`)",
            "",
            "| plant | loop bandwidth (Hz) | 0x606C lag behind a ramp (us) | extra stopping lag (ms) |",
@@ -606,9 +776,9 @@ def _write(rows, results, plants, budget_plants, out: Path, seconds: float, via:
 
 
 def main(out: str = "out/report", quick: bool = False, via: str = "hil", force: bool = False,
-         plant: str = "both", budget: bool = True, jobs=None) -> int:
+         plant: str = "both", budget: bool = True, jobs=None, docs=None) -> int:
     rows = run_all(Path(out), quick=quick, progress=lambda s: print(s, flush=True), via=via, force=force,
-                   plant=plant, budget=budget, jobs=jobs)
+                   plant=plant, budget=budget, jobs=jobs, docs=docs)
     plants = list(rows[0]["plants"]) if rows else []
     print()
     print(table(rows, plants))
