@@ -20,20 +20,40 @@ import threading
 import time
 import zlib
 from dataclasses import dataclass
-from pathlib import Path
 from typing import Callable, Optional
 
 import numpy as np
 
-from . import device_od
+from . import device_od, resources
 from .core import MODES, MotionRestrictionMap
 from .names import FAULTS, MOTION_FLAG_ARRIVED, STATES, fault_names
 from .errors import GardError, GardInvalidArgument, GardIOError, GardStateError, GardTimeout
 
 NODE_ID = device_od.NODE_ID
 RECORD_MAX_S = 3600.0  # longest record(): one therapy session; ~37 MB of rows at 100 Hz
+# CiA 301's predefined connection set: function code + node id
+COB_EMCY, COB_SDO_TX, COB_SDO_RX, COB_HEARTBEAT = 0x080, 0x580, 0x600, 0x700
+COB_TPDO = (0x180, 0x280, 0x380, 0x480)  # TPDO1..4
 TPDO5_COB = device_od.TPDOS[4][0]  # target velocity; no predefined COB-ID for a 5th TPDO (docs/device-od.md)
-EDS = Path(__file__).resolve().parent.parent / "firmware" / "gard.eds"
+COB_RPDO = (0x200, 0x300)  # RPDO1 (leading point), RPDO2 (game target): device_od.RPDOS at NODE_ID
+NMT_OPERATIONAL = "OPERATIONAL"  # canopen's name of the NMT start command's target state
+
+
+def tpdo_cob_ids(node_id: int = NODE_ID) -> tuple:
+    """The controller's five TPDOs (one tick's telemetry set, in order): the
+    first four on the predefined COB-IDs of its node id, the fifth fixed."""
+    return tuple(c + node_id for c in COB_TPDO) + (TPDO5_COB,)
+
+
+def heard_cob_ids(node_id: int = NODE_ID) -> set:
+    """The COB-IDs a PC listens to for one node (a PC adapter's acceptance
+    filter): EMCY, SDO answers, heartbeat, TPDO1..4 (and TPDO5 of the controller)."""
+    ids = {COB_EMCY + node_id, COB_SDO_TX + node_id, COB_HEARTBEAT + node_id}
+    ids |= set(tpdo_cob_ids(node_id)[:4])
+    if node_id == NODE_ID:
+        ids.add(TPDO5_COB)
+    return ids
+EDS = resources.eds_path()
 
 
 def abort_text(code: int) -> str:
@@ -44,13 +64,24 @@ def abort_text(code: int) -> str:
     return SdoAbortedError.CODES.get(int(code), "abort")
 
 
-# 0x2100 mode-parameter sub-indices (REAL32 unless noted), docs/device-od.md
-PARAMS = {"path_speed_mm_s": 1, "path_dir_x": 2, "path_dir_y": 3, "path_centerline": (4, "B"),
-          "mass_kg": 5, "damping_n_s_per_m": 6, "friction_mu": 7, "k_n_per_mm": 8, "c_n_s_per_mm": 9,
-          "lookahead_s": 10, "guide_k_n_per_mm": 11, "guide_c_n_s_per_mm": 12, "guide_lead_mm": 13,
-          "zone_mm": 14, "zone_method": (15, "B"), "recovery_speed_mm_s": 16}
-LIMITS = {"max_speed_mm_s": 1, "max_force_n": 2, "workspace_min_x_mm": 3, "workspace_min_y_mm": 4,
-          "workspace_max_x_mm": 5, "workspace_max_y_mm": 6}
+# The objects by name (pygard/device_od.py, generated from firmware/od/objects.toml):
+# the client holds no index, sub-index or type of its own.
+OBJECTS = device_od.ENTRIES
+PARAMS = device_od.PARAMS  # mode parameters, the names set_params takes
+LIMITS = device_od.LIMITS  # clinician limits, the names set_limits takes
+#: the device's own bounds of each clinician limit (the same sub-index one object on)
+DEVICE_LIMITS = dict(zip(LIMITS, ("device_max_speed_mm_s", "device_max_force_n", "soft_min_x_mm",
+                                  "soft_min_y_mm", "soft_max_x_mm", "soft_max_y_mm")))
+WORK_DONE, WORK_QUEUED = 0, 1  # a work-status object (edit_status, commit_status); else an abort code
+EDIT_SHAPES = {"disc": 1, "rect": 2, "polyline": 3}  # edit_shape's values (docs/device-od.md)
+
+
+def _entry(name: str) -> device_od.Entry:
+    try:
+        return OBJECTS[name]
+    except (KeyError, TypeError):
+        raise GardInvalidArgument(f"unknown device object {name!r}; the object dictionary names "
+                                  f"are in pygard.device_od.ENTRIES (docs/device-od.md)") from None
 
 
 class GardDeviceError(GardError):
@@ -265,7 +296,7 @@ class GardDevice:
         self._clock = clock or WallClock()
         self.network = network
         self.node = canopen.RemoteNode(node_id, str(eds))
-        sdo = _sdo_client_class()(0x600 + node_id, 0x580 + node_id, self.node.object_dictionary,
+        sdo = _sdo_client_class()(COB_SDO_RX + node_id, COB_SDO_TX + node_id, self.node.object_dictionary,
                                   pump=self._clock.pump)
         self.node.sdo_channels = [sdo]
         self.node.sdo = sdo
@@ -281,12 +312,10 @@ class GardDevice:
         self.on_fault: Optional[Callable] = None
         self._pending_fault = None
         self._heartbeat = None  # the PC's heartbeat task (start_heartbeat)
-        network.subscribe(0x180 + node_id, self._tpdo1)
-        network.subscribe(0x280 + node_id, self._tpdo2)
-        network.subscribe(0x380 + node_id, self._tpdo3)
-        network.subscribe(0x480 + node_id, self._tpdo4)
-        network.subscribe(TPDO5_COB, self._tpdo5)
-        network.subscribe(0x80 + node_id, self._on_emcy)
+        for cob, on_tpdo in zip(tpdo_cob_ids(node_id),
+                                (self._tpdo1, self._tpdo2, self._tpdo3, self._tpdo4, self._tpdo5)):
+            network.subscribe(cob, on_tpdo)
+        network.subscribe(COB_EMCY + node_id, self._on_emcy)
 
     @classmethod
     def connect(cls, interface: str = "virtual", channel: str = "gard", bitrate: int = 1_000_000, **kw):
@@ -347,6 +376,18 @@ class GardDevice:
                                 request_crc_support=True) as f:
             f.write(data)
 
+    def get(self, name: str):
+        """Read an object by its name (pygard.device_od.ENTRIES, docs/device-od.md)."""
+        e = _entry(name)
+        return self.read(e.index, e.sub, e.fmt)
+
+    def set(self, name: str, value, raise_faults: bool = True) -> None:
+        """Write an object by its name (as :meth:`write`)."""
+        e = _entry(name)
+        if e.fmt is None:
+            raise GardInvalidArgument(f"{name} is a domain; it is written by its own call")
+        self.write(e.index, e.sub, e.fmt, value, raise_faults)
+
     def read(self, index: int, sub: int, fmt: str):
         data = self._sdo(self.node.sdo.upload, index, sub)
         return struct.unpack("<" + fmt, data)[0]
@@ -362,42 +403,41 @@ class GardDevice:
     def start(self) -> None:
         """NMT start: telemetry TPDOs and RPDOs on."""
         self._check_open()
-        self.node.nmt.send_command(0x01)
+        self.node.nmt.state = NMT_OPERATIONAL
 
     def _reachable(self) -> None:
         """A controller whose heartbeat says STOPPED serves no SDO (and has
         ended any running mode itself): NMT start first, so a safety command
         is carried and confirmed. The frames stay in order on the bus."""
         if self.node.nmt.state == "STOPPED":
-            self.node.nmt.send_command(0x01)
+            self.node.nmt.state = NMT_OPERATIONAL
 
     @property
     def state(self) -> str:
-        return STATES[self.read(0x2000, 1, "B")]
+        return STATES[self.get("state")]
 
     @property
     def faults(self) -> list[str]:
-        return fault_names(self.read(0x2000, 3, "I"))
+        return fault_names(self.get("fault_mask"))
 
     @property
     def homed(self) -> bool:
-        return bool(self.read(0x2000, 5, "B"))
+        return bool(self.get("homed"))
 
     @property
     def arrived(self) -> bool:
         """The last move_to reached its target (motion flags, 0x2000:6)."""
-        return bool(self.read(0x2000, 6, "I") & MOTION_FLAG_ARRIVED)
+        return bool(self.get("motion_flags") & MOTION_FLAG_ARRIVED)
 
     def tick_timing(self, restart: bool = False) -> dict:
         """Object 0x2002: ticks since boot, the last and the longest tick (µs,
         the controller's own clock: real time on the MCU; 0 on the emulator,
         whose virtual time stands still while C runs) and the longest gap
         between ticks. restart=True zeroes both maxima after reading them."""
-        t = {"ticks": self.read(0x2002, 1, "I"), "last_duration_us": self.read(0x2002, 2, "I"),
-             "max_duration_us": self.read(0x2002, 3, "I"), "max_gap_us": self.read(0x2002, 4, "I")}
+        t = {n: self.get(n) for n in ("ticks", "last_duration_us", "max_duration_us", "max_gap_us")}
         if restart:
-            self.write(0x2002, 3, "I", 0)
-            self.write(0x2002, 4, "I", 0)
+            self.set("max_duration_us", 0)
+            self.set("max_gap_us", 0)
         return t
 
     RESET_CAUSES = ("unknown", "power_on", "pin", "brown_out", "software", "watchdog",
@@ -407,8 +447,8 @@ class GardDevice:
         """Object 0x2001: why the controller last reset ("watchdog" means its
         ticks stopped), and the brown-out / read-out protection levels its
         option bytes hold (None when the platform has none, e.g. emulated)."""
-        cause = self.read(0x2001, 1, "B")
-        bor, rdp = self.read(0x2001, 2, "B"), self.read(0x2001, 3, "B")
+        cause = self.get("reset_cause")
+        bor, rdp = self.get("brown_out_level"), self.get("readout_protect")
         return {"reset_cause": self.RESET_CAUSES[cause] if cause < len(self.RESET_CAUSES) else cause,
                 "brown_out_level": None if bor == 0xFF else bor,
                 "readout_protection": None if rdp == 0xFF else rdp}
@@ -466,8 +506,8 @@ class GardDevice:
             raise GardInvalidArgument(f"consumer time {consumer_ms} ms: 1..65535")
         self._check_open()
         self.stop_heartbeat()
-        self._heartbeat = self.network.send_periodic(0x700 + node_id, bytes([0x05]), period_s)
-        self.write(0x1016, 1, "I", (node_id << 16) | int(consumer_ms))
+        self._heartbeat = self.network.send_periodic(COB_HEARTBEAT + node_id, bytes([0x05]), period_s)
+        self.set("host_heartbeat", (node_id << 16) | int(consumer_ms))
 
     def stop_heartbeat(self) -> None:
         """Stop sending the PC's heartbeat (the device keeps watching: this is
@@ -479,54 +519,54 @@ class GardDevice:
     @property
     def host_heartbeat_missing(self) -> bool:
         """The device misses the PC's heartbeat (0x2503 bit 5)."""
-        return bool(self.read(0x2503, 0, "B") & 0x20)
+        return bool(self.get("status_flags") & device_od.STATUS_FLAGS["pc_heartbeat_missing"])
 
     # -- commands ------------------------------------------------------------------------
-    def _command(self, code: int, raise_faults: bool = True) -> None:
-        self.write(0x2010, 0, "B", code, raise_faults)
+    def _command(self, name: str, raise_faults: bool = True) -> None:
+        self.set("command", device_od.COMMANDS[name], raise_faults)
 
     def home(self):
-        self._command(1)
+        self._command("home")
 
-    def _safety_command(self, code: int, raise_faults: bool) -> None:
+    def _safety_command(self, name: str, raise_faults: bool) -> None:
         """Halt / e-stop: they must get through. A controller that was put into
         NMT STOPPED (it then serves no SDO) since its last heartbeat is started
         and asked once more: at most two SDO timeouts in all."""
         self._reachable()
         try:
-            self._command(code, raise_faults)
+            self._command(name, raise_faults)
         except GardTimeout:
-            self.node.nmt.send_command(0x01)
-            self._command(code, raise_faults)
+            self.node.nmt.state = NMT_OPERATIONAL
+            self._command(name, raise_faults)
 
     def halt(self):
         """Stop: a running mode ramps down to READY, a homing run is aborted,
         nothing happens in the other states. Answered even while another
         transfer holds the SDO channel (docs/device-od.md, "Safety commands")."""
-        self._safety_command(2, True)
+        self._safety_command("halt", True)
 
     def tare(self):
-        self._command(3)
+        self._command("tare")
 
     def reset_fault(self):
         self._pending_fault = None
-        self._command(4, raise_faults=False)
+        self._command("reset_fault", raise_faults=False)
 
     def estop(self):
         """Protective stop from the host; the faults it causes are reported
         by check_faults() / on_fault, not raised here. Answered like halt()."""
-        self._safety_command(5, False)
+        self._safety_command("estop", False)
 
     def run(self, mode: str) -> None:
         if mode not in MODES or mode == "idle":
             raise GardInvalidArgument(f"unknown mode {mode!r}; modes are {sorted(set(MODES) - {'idle'})}")
-        self.write(0x2011, 0, "B", MODES[mode])
+        self.set("mode_select", MODES[mode])
 
     def move_to(self, x_mm: float, y_mm: float, speed_mm_s: float = 50.0, wait_s: Optional[float] = 30.0) -> None:
-        self.write(0x2012, 1, "f", x_mm)
-        self.write(0x2012, 2, "f", y_mm)
-        self.write(0x2012, 3, "f", speed_mm_s)
-        self.write(0x2012, 4, "B", 1)
+        self.set("move_x_mm", x_mm)
+        self.set("move_y_mm", y_mm)
+        self.set("move_speed_mm_s", speed_mm_s)
+        self.set("move_go", 1)
         if wait_s:
             t0 = self._clock.now()
             while not self.arrived:
@@ -543,24 +583,29 @@ class GardDevice:
             value = values[name]
             if name not in PARAMS:
                 raise GardInvalidArgument(f"unknown parameter {name!r}; known: {sorted(PARAMS)}")
-            sub = PARAMS[name]
-            sub, fmt = sub if isinstance(sub, tuple) else (sub, "f")
-            self.write(0x2100, sub, fmt, value)
+            self.set(name, value)
 
     def get_param(self, name: str):
-        sub = PARAMS[name]
-        sub, fmt = sub if isinstance(sub, tuple) else (sub, "f")
-        return self.read(0x2100, sub, fmt)
+        if name not in PARAMS:
+            raise GardInvalidArgument(f"unknown parameter {name!r}; known: {sorted(PARAMS)}")
+        return self.get(name)
 
     def set_limits(self, **values) -> None:
         """Clinician limits (0x2200): only outside RUNNING; no command may exceed them."""
         for name, value in values.items():
             if name not in LIMITS:
                 raise GardInvalidArgument(f"unknown limit {name!r}; known: {sorted(LIMITS)}")
-            self.write(0x2200, LIMITS[name], "f", value)
+            self.set(name, value)
 
     def get_limit(self, name: str) -> float:
-        return self.read(0x2200, LIMITS[name], "f")
+        if name not in LIMITS:
+            raise GardInvalidArgument(f"unknown limit {name!r}; known: {sorted(LIMITS)}")
+        return self.get(name)
+
+    def device_limits(self) -> dict:
+        """The device's own bounds of the clinician limits (0x2201: its maximum
+        speed and force, its soft workspace), keyed like set_limits."""
+        return {limit: self.get(own) for limit, own in DEVICE_LIMITS.items()}
 
     # -- maps ------------------------------------------------------------------------------
     def upload_map(self, mrm: MotionRestrictionMap, data: Optional[bytes] = None, crc: Optional[int] = None,
@@ -571,19 +616,20 @@ class GardDevice:
         CRC-16 over the transfer), else segmented."""
         data = encode_map(mrm) if data is None else data
         self.wait_commit(raise_refused=False)  # an MCU takes one commit at a time
-        self.write(0x2310, 1, "H", mrm.width)
-        self.write(0x2310, 2, "H", mrm.height)
-        self.write(0x2310, 3, "f", mrm.res_mm)
-        self.write(0x2310, 4, "f", mrm.origin_mm[0])
-        self.write(0x2310, 5, "f", mrm.origin_mm[1])
+        self.set("upload_width", mrm.width)
+        self.set("upload_height", mrm.height)
+        self.set("upload_res_mm", mrm.res_mm)
+        self.set("upload_origin_x_mm", mrm.origin_mm[0])
+        self.set("upload_origin_y_mm", mrm.origin_mm[1])
         t0 = self._clock.now()
+        domain = OBJECTS["map_data"]
         if block:
-            self._sdo(self._block_download, 0x2311, 0, data)
+            self._sdo(self._block_download, domain.index, domain.sub, data)
         else:
-            self._sdo(self.node.sdo.download, 0x2311, 0, data, True)
+            self._sdo(self.node.sdo.download, domain.index, domain.sub, data, True)
         dt = self._clock.now() - t0
-        self.write(0x2310, 6, "I", zlib.crc32(data) if crc is None else crc)
-        self.write(0x2310, 7, "B", 1)
+        self.set("upload_crc", zlib.crc32(data) if crc is None else crc)
+        self.set("upload_commit", 1)
         self.wait_commit()
         return dt
 
@@ -593,74 +639,75 @@ class GardDevice:
         commit ended in (bad CRC 0x05040004, malformed 0x08000020, too big
         0x05040005), the old map then kept. The host port commits inside the
         request, so this returns at once there."""
-        self._wait_queued(0x2310, 10, "map commit", timeout_s, raise_refused, 0.005)
+        self._wait_queued("commit_status", "map commit", timeout_s, raise_refused, 0.005)
 
     def map_info(self) -> dict:
-        return {"width": self.read(0x2300, 1, "H"), "height": self.read(0x2300, 2, "H"),
-                "res_mm": self.read(0x2300, 3, "f"), "crc": self.read(0x2300, 6, "I"),
-                "generation": self.read(0x2300, 7, "I")}
+        return {"width": self.get("map_width"), "height": self.get("map_height"),
+                "res_mm": self.get("map_res_mm"), "crc": self.get("map_crc"),
+                "generation": self.get("map_generation")}
 
-    EDIT_DONE, EDIT_PENDING = 0, 1  # 0x2320:8; any other value is the abort code of a refused edit
+    EDIT_DONE, EDIT_PENDING = WORK_DONE, WORK_QUEUED  # edit_status; any other value: the refusal's abort code
 
     def edit_status(self) -> int:
         """0x2320:8: 0 applied (or none), 1 queued (an MCU paints edits in its
         main loop), else the SDO abort code the edit ended in (map unchanged)."""
-        return self.read(0x2320, 8, "I")
+        return self.get("edit_status")
 
     def wait_edit(self, timeout_s: float = 2.0, raise_refused: bool = True) -> None:
         """Block while the last edit is queued; GardDeviceError with its abort
         code if the device refused it (e.g. 0x05040005: no room in the tile
         pool), or if it did not finish within timeout_s."""
-        self._wait_queued(0x2320, 8, "map edit", timeout_s, raise_refused, 0.002)
+        self._wait_queued("edit_status", "map edit", timeout_s, raise_refused, 0.002)
 
-    def _wait_queued(self, index: int, sub: int, what: str, timeout_s: float, raise_refused: bool,
+    def _wait_queued(self, name: str, what: str, timeout_s: float, raise_refused: bool,
                      poll_s: float) -> None:
         """Poll a work-status object (0 done, 1 queued, else the abort code
         the work ended in: 0x2320:8, 0x2310:10) until it is not queued."""
         t_end = self._clock.now() + timeout_s
         while True:
-            st = self.read(index, sub, "I")
-            if st != 1:
+            st = self.get(name)
+            if st != WORK_QUEUED:
                 break
             if self._clock.now() > t_end:
                 raise GardDeviceError(f"{what} still queued after {timeout_s} s")
             self._clock.sleep(poll_s)
-        if st != 0 and raise_refused:
+        if st != WORK_DONE and raise_refused:
             raise GardDeviceError(f"device refused the {what}: {abort_text(st)} (0x{st:08X}); "
                                   "map unchanged", abort_code=st)
 
-    def _edit(self, shape: int, permitted: bool, p, wait: bool = True) -> None:
+    def _edit(self, shape: str, permitted: bool, p, wait: bool = True) -> None:
         # A device that queues edits (the MCU) takes one at a time; an earlier
         # refusal was reported to the call that made that edit.
         self.wait_edit(raise_refused=False)
-        self.write(0x2320, 1, "B", shape)
-        self.write(0x2320, 2, "B", int(bool(permitted)))
+        self.set("edit_shape", EDIT_SHAPES[shape])
+        self.set("edit_value", int(bool(permitted)))
         for i, v in enumerate(p):
-            self.write(0x2320, 3 + i, "f", v)
-        self.write(0x2320, 7, "B", 1)
+            self.set(f"edit_p{i}_mm", v)
+        self.set("edit_execute", 1)
         if wait:
             self.wait_edit()
 
     def edit_disc(self, cx_mm, cy_mm, radius_mm, permitted: bool = True) -> None:
-        self._edit(1, permitted, (cx_mm, cy_mm, radius_mm, 0.0))
+        self._edit("disc", permitted, (cx_mm, cy_mm, radius_mm, 0.0))
 
     def edit_rect(self, x0_mm, y0_mm, x1_mm, y1_mm, permitted: bool = True) -> None:
-        self._edit(2, permitted, (x0_mm, y0_mm, x1_mm, y1_mm))
+        self._edit("rect", permitted, (x0_mm, y0_mm, x1_mm, y1_mm))
 
     def edit_polyline(self, points_mm, width_mm: float, permitted: bool = True) -> None:
         pts = np.asarray(points_mm, dtype="<f4").reshape(-1, 2)
         self.wait_edit(raise_refused=False)  # 0x2321 is the queued edit's until it is painted
-        self._sdo(self.node.sdo.download, 0x2321, 0, pts.tobytes(), len(pts) * 8 > 4)
-        self._edit(3, permitted, (0.0, 0.0, width_mm, 0.0))
+        domain = OBJECTS["polyline_points"]
+        self._sdo(self.node.sdo.download, domain.index, domain.sub, pts.tobytes(), len(pts) * 8 > 4)
+        self._edit("polyline", permitted, (0.0, 0.0, width_mm, 0.0))
 
     # -- run-time inputs (RPDO) --------------------------------------------------------------
     def send_leading_point(self, x_mm: float, y_mm: float) -> None:
         self._check_open()
-        self.network.send_message(0x200 + self.node_id, struct.pack("<ff", x_mm, y_mm))
+        self.network.send_message(COB_RPDO[0] + self.node_id, struct.pack("<ff", x_mm, y_mm))
 
     def send_game_target(self, x_mm: float, y_mm: float) -> None:
         self._check_open()
-        self.network.send_message(0x300 + self.node_id, struct.pack("<ff", x_mm, y_mm))
+        self.network.send_message(COB_RPDO[1] + self.node_id, struct.pack("<ff", x_mm, y_mm))
 
     # -- telemetry (TPDO) ----------------------------------------------------------------------
     def _tpdo1(self, can_id, data, ts):
@@ -738,8 +785,7 @@ class EmulatedBench:
         # Like a PC adapter's acceptance filter: only the controller's frames
         # (the drives' 7 frames per ms would cost the PC side more than the
         # whole emulator). all_frames=True forwards everything.
-        ids = {0x080 + NODE_ID, 0x180 + NODE_ID, 0x280 + NODE_ID, 0x380 + NODE_ID, 0x480 + NODE_ID,
-               TPDO5_COB, 0x580 + NODE_ID, 0x700 + NODE_ID}
+        ids = heard_cob_ids(NODE_ID)
         self.rig = Rig(RigConfig(seed=seed), patient=patient, python_can_channel=channel,
                        python_can_filter=None if all_frames else ids.__contains__)
         # mcu=True: the firmware configured as the STM32F405 port (queued map
@@ -796,9 +842,7 @@ def _rig_network_class():
             self.port = rig.bus.port(name, queue=False, tx_depth=256)
             ids = set()
             for n in node_ids:
-                ids |= {0x080 + n, 0x180 + n, 0x280 + n, 0x380 + n, 0x480 + n, 0x580 + n, 0x700 + n}
-                if n == NODE_ID:
-                    ids.add(TPDO5_COB)
+                ids |= heard_cob_ids(n)
             self.port.set_handlers({cid: (lambda data, cid=cid: self._rx(cid, data)) for cid in ids})
 
         def _rx(self, can_id: int, data: bytes) -> None:

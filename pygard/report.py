@@ -30,12 +30,11 @@ import numpy as np
 from emulator import plant as P
 
 from . import experiments as E
-from . import outputs, progress
+from . import outputs, progress, resources
 from . import scenario as S
 from .errors import GardInvalidArgument
 
-ROOT = Path(__file__).resolve().parent.parent
-SCENARIOS = ROOT / "scenarios"
+SCENARIOS = resources.scenarios_dir()  # the bundled scenarios (package data)
 
 PLANTS = ("ideal", "hardware")
 BUDGET = tuple(f"ideal+{n}" for n in P.IMPERFECTIONS)   # each imperfection alone

@@ -130,7 +130,7 @@ class DeviceLink:
         telemetry tap (blocking; call before serving)."""
         self.dev.wait_state("boot", "calibrating", "configuring", "homing", "ready", "running",
                             "protective_stop", timeout_s=30)
-        self.period_s = self.dev.read(0x1800, 5, "H") / 1000.0 or 0.01
+        self.period_s = self.dev.get("tpdo1_event_ms") / 1000.0 or 0.01
         periods = EMULATED_CONSUMER_PERIODS if self.emulated else HEARTBEAT_CONSUMER_PERIODS
         consumer_ms = int(round(periods * HEARTBEAT_PERIOD_S * 1000 * self.factor))
         self.dev.start_heartbeat(period_s=HEARTBEAT_PERIOD_S, consumer_ms=consumer_ms)
@@ -166,4 +166,4 @@ class DeviceLink:
     def _shutdown(self) -> None:
         if self.dev.state == "running":
             self.dev.halt()
-        self.dev.write(0x1016, 1, "I", 0, raise_faults=False)
+        self.dev.set("host_heartbeat", 0, raise_faults=False)

@@ -260,10 +260,10 @@ class AppService:
         dev = self.link.dev
         state = dev.state
         faults = dev.faults
-        mode = dev.read(0x2000, 4, "B")
+        mode = dev.get("mode")
         params = {n: round(dev.get_param(n), 4) for n in PARAM_FORM}
         limits = {n: round(dev.get_limit(n), 3) for n in LIMITS}
-        device_limits = {n: round(dev.read(0x2201, sub, "f"), 3) for n, sub in LIMITS.items()}
+        device_limits = {n: round(v, 3) for n, v in dev.device_limits().items()}
         return {"state": state, "homed": dev.homed, "faults": faults, "mode": MODE_NAMES.get(mode, "idle"),
                 "map": dev.map_info(), "params": params, "limits": limits, "device_limits": device_limits}
 
