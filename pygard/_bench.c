@@ -4,9 +4,7 @@
 #include <stdint.h>
 #include <time.h>
 
-#include "gard/gard.h"
-
-int gard_bench_steps(gard_ctrl_t *c, const gard_ctrl_input_t *inputs, size_t n, uint64_t *ns_out);
+#include "_bench.h"
 
 static uint64_t now_ns(void)
 {

@@ -23,11 +23,11 @@ ffibuilder.cdef((BINDINGS / "gard_core.h").read_text())
 ffibuilder.cdef((BINDINGS / "gard_fw.h").read_text())
 ffibuilder.set_source(
     "pygard._gard",
-    '#include "gard/gard.h"\n#include "gard_fw.h"\n#include "gard_host_port.h"\n',
+    '#include "gard/gard.h"\n#include "gard_fw.h"\n#include "gard_host_port.h"\n#include "_bench.h"\n',
     sources=_sources(CORE / "src") + _sources(FW / "src") + _sources(FW / "port" / "host")
     + ["pygard/_bench.c"],
     include_dirs=[str(CORE / "include"), str(CORE / "src"), str(FW / "include"),
-                  str(FW / "port" / "host")],
+                  str(FW / "port" / "host"), str(Path(__file__).parent)],
     # Same FP rules as the firmware build: no contraction, so host results
     # match the Cortex-M4F bit for bit.
     extra_compile_args=["-std=c99", "-O3", "-march=native", "-ffp-contract=off", "-fno-math-errno"],

@@ -1,7 +1,7 @@
 /* cdef of the firmware and its host port (firmware/port/host) for cffi. */
 
 typedef int gard_fw_state_t;
-typedef int gard_fw_fault_t;
+typedef int... gard_fw_fault_t;  /* an enum in C: cffi takes its size from the compiler */
 
 typedef struct gard_hal { ...; } gard_hal_t;
 typedef struct gard_hal_can_frame { uint32_t id; uint8_t dlc; uint8_t data[8]; } gard_hal_can_frame_t;
