@@ -1,9 +1,13 @@
-cmake_minimum_required(VERSION 3.20)
-project(gard C)
+cmake_minimum_required(VERSION 3.21)
+# One version for the Python package and the C libraries: pyproject.toml's.
+file(STRINGS ${CMAKE_CURRENT_LIST_DIR}/pyproject.toml GARD_VERSION_LINE REGEX "^version = \"[0-9.]+\"$")
+string(REGEX MATCH "[0-9.]+" GARD_VERSION "${GARD_VERSION_LINE}")
+project(gard VERSION ${GARD_VERSION} LANGUAGES C)
 
 # Host builds run the C tests under ctest; cross builds (cmake/arm-none-eabi.cmake)
-# build the libraries and firmware only.
-option(GARD_BUILD_TESTS "Build the C unit tests" ON)
+# build the libraries and firmware only. A project that takes GARD in with
+# add_subdirectory or FetchContent gets the libraries alone.
+option(GARD_BUILD_TESTS "Build the C unit tests" ${PROJECT_IS_TOP_LEVEL})
 option(GARD_SANITIZE "Build everything with AddressSanitizer + UndefinedBehaviorSanitizer" OFF)
 option(GARD_FUZZ "Build the libFuzzer harnesses (needs clang)" OFF)
 
@@ -33,3 +37,4 @@ add_subdirectory(c_core)
 if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/firmware/CMakeLists.txt)
   add_subdirectory(firmware)
 endif()
+include(cmake/GardInstall.cmake)  # cmake --install: headers, libraries, find_package(gard)

@@ -11,7 +11,8 @@ set(GARD_CORE_SOURCES
   src/gard_sim.c)
 
 add_library(gard_core STATIC ${GARD_CORE_SOURCES})
-target_include_directories(gard_core PUBLIC include PRIVATE src)
+target_include_directories(gard_core PUBLIC $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/include>
+                           $<INSTALL_INTERFACE:include> PRIVATE src)
 target_compile_options(gard_core PRIVATE ${GARD_WARNINGS} ${GARD_FP_FLAGS})
 # floorf/ceilf/fminf/fmaxf: glibc's libm on the host, newlib's on the target.
 target_link_libraries(gard_core PUBLIC m)

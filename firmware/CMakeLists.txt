@@ -18,7 +18,8 @@ set(GARD_FW_SOURCES
     src/gard_fw.c)
 
 add_library(gard_fw STATIC ${GARD_FW_SOURCES})
-target_include_directories(gard_fw PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)
+target_include_directories(gard_fw PUBLIC $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/include>
+                           $<INSTALL_INTERFACE:include/gard_fw>)
 # The RUNNING motion source is the c_core mode controller (src/motion.c).
 target_link_libraries(gard_fw PUBLIC gard_core)
 target_compile_options(gard_fw PRIVATE ${GARD_WARNINGS} ${GARD_FP_FLAGS})
