@@ -19,12 +19,12 @@ import struct
 import threading
 import time
 import zlib
-from dataclasses import dataclass
 from typing import Callable, Optional
 
 import numpy as np
 
 from . import device_od, resources
+from .telemetry import Telemetry
 from .core import MODES, MotionRestrictionMap
 from .names import FAULTS, MOTION_FLAG_ARRIVED, STATES, fault_names
 from .errors import GardError, GardInvalidArgument, GardIOError, GardStateError, GardTimeout
@@ -252,32 +252,35 @@ _MatchingSdoClient = None
 
 
 class WallClock:
-    """Time for GardDevice on real hardware (and a wall-paced emulator)."""
+    """Time for GardDevice on real hardware: the device's time is the wall clock."""
 
     now = staticmethod(time.monotonic)
     sleep = staticmethod(time.sleep)
     pump = None  # SDO answers arrive on their own (python-can's notifier thread)
 
+    @staticmethod
+    def stamp(received_s: float) -> float:
+        """The device time of a frame python-can received at ``received_s``."""
+        return received_s
 
-@dataclass
-class Telemetry:
-    """TPDO telemetry as numpy arrays (one row per received TPDO set)."""
 
-    t_s: np.ndarray
-    pos_mm: np.ndarray
-    vel_mm_s: np.ndarray
-    force_n: np.ndarray
-    state: np.ndarray
-    mode: np.ndarray
-    fault: np.ndarray
-    flags: np.ndarray
-    target_mm_s: np.ndarray  # the desired velocity, motion source's output (TPDO5, 0x2504)
+class BenchClock:
+    """Time for GardDevice on a wall-paced emulator (EmulatedBench): the
+    device's time is the rig's virtual clock, ``factor`` times the wall's."""
 
-    def __len__(self):
-        return len(self.t_s)
+    pump = None
 
-    def save(self, path) -> None:
-        np.savez_compressed(path, **{k: getattr(self, k) for k in self.__dataclass_fields__})
+    def __init__(self, rig, factor: float):
+        self.rig, self.factor = rig, float(factor)
+
+    def now(self) -> float:
+        return self.rig.now_us() / 1e6
+
+    def sleep(self, seconds: float) -> None:
+        time.sleep(float(seconds) / self.factor)
+
+    def stamp(self, received_s: float) -> float:
+        return self.now()  # the rig's time when the frame came in (python-can stamps the wall's)
 
 
 class GardDevice:
@@ -419,6 +422,12 @@ class GardDevice:
     @property
     def faults(self) -> list[str]:
         return fault_names(self.get("fault_mask"))
+
+    @property
+    def first_fault(self) -> str:
+        """The root cause's name ("none" when no fault is latched)."""
+        f = self.get("first_fault")
+        return FAULTS[f] if f < len(FAULTS) else f"fault {f}"
 
     @property
     def homed(self) -> bool:
@@ -723,12 +732,12 @@ class GardDevice:
         self._latest["status"] = struct.unpack_from("<BBBB", data)
 
     def _tpdo5(self, can_id, data, ts):
-        # The last TPDO of a tick's set: one telemetry row per set.
-        target = struct.unpack("<ff", data[:8])
+        # The last TPDO of a tick's set: one telemetry row per set, stamped in the device's time.
+        desired = struct.unpack("<ff", data[:8])
         if self._recording:
             with self._lock:
-                self._rows.append((ts, *self._latest["pos"], *self._latest["vel"], *self._latest["force"][:2],
-                                   *self._latest["status"], *target))
+                self._rows.append((self._clock.stamp(ts), *self._latest["pos"], *self._latest["vel"],
+                                   *self._latest["force"][:2], *self._latest["status"], *desired))
 
     @property
     def position_mm(self) -> tuple:
@@ -766,9 +775,10 @@ class GardDevice:
             self._recording = False
         with self._lock:
             a = np.array(self._rows, dtype=np.float64).reshape(-1, 13)
+        # TPDO4: state, mode, first fault, status flags; TPDO5: the desired velocity
         return Telemetry(t_s=a[:, 0], pos_mm=a[:, 1:3], vel_mm_s=a[:, 3:5], force_n=a[:, 5:7],
-                         state=a[:, 7].astype(int), mode=a[:, 8].astype(int), fault=a[:, 9].astype(int),
-                         flags=a[:, 10].astype(int), target_mm_s=a[:, 11:13])
+                         state=a[:, 7].astype(int), mode=a[:, 8].astype(int), first_fault=a[:, 9].astype(int),
+                         flags=a[:, 10].astype(int), desired_mm_s=a[:, 11:13])
 
 
 class EmulatedBench:
@@ -793,6 +803,7 @@ class EmulatedBench:
         self.device = EmulatedDevice(self.rig, controller,
                                      config=EmulatedDevice.MCU_CONFIG if mcu else None)
         self.channel = channel
+        self.clock = BenchClock(self.rig, factor)  # GardDevice.connect(..., clock=bench.clock): the rig's time
         self.rig.start_realtime(factor)
 
     def close(self) -> None:
@@ -819,6 +830,10 @@ class RigClock:
 
     def sleep(self, seconds: float) -> None:
         self.rig.run_for(max(1, int(round(float(seconds) * 1e6))))
+
+    @staticmethod
+    def stamp(received_s: float) -> float:
+        return received_s  # RigNetwork stamps frames with the rig's time
 
     def pump(self, ready: Callable[[], bool], timeout_s: float) -> None:
         """Run the emulator until ready() or timeout_s of virtual time."""

@@ -21,15 +21,10 @@ import numpy as np
 from emulator import contract
 
 from ._gard import ffi, lib
-from . import names
+from . import names, telemetry
 from .core import MODES, Controller
-from .errors import GardStateError, check
+from .errors import GardInvalidArgument, GardStateError, GardTimeout, check
 from .names import STATES  # noqa: F401  (re-exported: the device's states, from C)
-
-
-def fault_names(mask: int) -> list[str]:
-    """The C names (upper case) of the faults latched in ``mask``."""
-    return [n.upper() for n in names.fault_names(mask)]
 
 
 # -- the HAL, as cffi callbacks. ``py`` is the device's handle. ---------------------
@@ -99,22 +94,17 @@ _COLS = ("tick", "t_us", "state", "first_fault", "faults", "motion_flags",
          "hp_x", "hp_y", "tick_gap_us", "enable_pin", "true_x", "true_y", "true_vx", "true_vy")
 
 
-@dataclass
-class Telemetry:
-    """Per-tick records of a run, as numpy arrays (one row per firmware tick)."""
+@dataclass(kw_only=True)
+class Telemetry(telemetry.Telemetry):
+    """Per-tick records of a run (one row per firmware tick): the one schema
+    (pygard/telemetry.py, here with the handle's true position and a
+    (n, 3) force) and the firmware's internals of each tick."""
 
     tick: np.ndarray
     t_us: np.ndarray
-    t_s: np.ndarray
-    state: np.ndarray
-    first_fault: np.ndarray
     faults: np.ndarray
     motion_flags: np.ndarray
-    pos_mm: np.ndarray          # the firmware's (homed) position, (n, 2)
-    vel_mm_s: np.ndarray        # drive velocity actual, (n, 2)
     target_mm_s: np.ndarray     # sent to the drives (after feed-forward and clamp)
-    desired_mm_s: np.ndarray    # the motion source's output (the virtual dynamics' velocity)
-    force_n: np.ndarray         # (n, 3)
     force_age_us: np.ndarray
     statusword: np.ndarray      # (n, 2)
     controlword: np.ndarray     # (n, 2), sent in that tick
@@ -122,11 +112,6 @@ class Telemetry:
     homing_phase: np.ndarray    # (n, 2)
     tick_gap_us: np.ndarray
     enable_pin: np.ndarray      # DRIVE_ENABLE as the rig sees it at the end of the tick
-    true_pos_mm: np.ndarray     # the emulator's exact axis position, (n, 2)
-    true_vel_mm_s: np.ndarray   # ... and velocity, (n, 2)
-
-    def __len__(self):
-        return len(self.t_us)
 
     @classmethod
     def from_rows(cls, rows) -> "Telemetry":
@@ -147,13 +132,6 @@ class Telemetry:
                    drive_state=two("ds_x", "ds_y", np.int64), homing_phase=two("hp_x", "hp_y", np.int64),
                    tick_gap_us=i("tick_gap_us"), enable_pin=i("enable_pin"),
                    true_pos_mm=two("true_x", "true_y"), true_vel_mm_s=two("true_vx", "true_vy"))
-
-    def as_dict(self) -> dict:
-        return {k: getattr(self, k) for k in self.__dataclass_fields__}
-
-    def tail(self, i: int) -> "Telemetry":
-        """The rows from ``i`` on."""
-        return type(self)(**{k: v[i:] for k, v in self.as_dict().items()})
 
     @staticmethod
     def first(mask: np.ndarray) -> Optional[int]:
@@ -275,18 +253,23 @@ class EmulatedDevice:
     def home(self) -> None:
         check(lib.gard_fw_home(self.fw), f"home (state {self.state})")
 
-    def run_mode(self, mode: str) -> None:
-        if mode not in MODES:
-            raise ValueError(f"unknown mode {mode!r}; modes are {sorted(MODES)}")
-        check(lib.gard_fw_run_mode(self.fw, MODES[mode]), f"run_mode({mode!r}) in state {self.state}")
+    def run(self, mode: str) -> None:
+        if mode not in MODES or mode == "idle":
+            raise GardInvalidArgument(f"unknown mode {mode!r}; modes are {sorted(set(MODES) - {'idle'})}")
+        check(lib.gard_fw_run_mode(self.fw, MODES[mode]), f"run({mode!r}) in state {self.state}")
 
-    def move_to(self, x_mm: float, y_mm: float, speed_mm_s: float = 50.0, wait: bool = True,
-                timeout_s: float = 30.0) -> None:
-        """Straight move to a point (e.g. a trajectory's start); with ``wait``,
-        run the emulator until the firmware reports arrival."""
+    def move_to(self, x_mm: float, y_mm: float, speed_mm_s: float = 50.0,
+                wait_s: Optional[float] = 30.0) -> None:
+        """Straight move to a point (e.g. a trajectory's start); with ``wait_s``,
+        run the emulator until the firmware reports arrival (GardTimeout after wait_s)."""
         check(lib.gard_fw_move_to(self.fw, x_mm, y_mm, speed_mm_s), f"move_to({x_mm}, {y_mm})")
-        if wait:
-            self.run_until(lambda d: d.arrived, timeout_s)
+        if wait_s:
+            if self.arrived:  # the last move's flag: the telemetry has it until the next tick
+                self.run_for(0.001)
+            try:
+                self.run_until(lambda d: d.arrived, wait_s)
+            except GardStateError as e:
+                raise GardTimeout(f"move to ({x_mm}, {y_mm}) not finished within {wait_s} s: {e}") from None
 
     def jog(self, vx_mm_s: float, vy_mm_s: float) -> None:
         check(lib.gard_fw_jog(self.fw, vx_mm_s, vy_mm_s), "jog")
@@ -300,7 +283,12 @@ class EmulatedDevice:
     def estop(self) -> None:
         check(lib.gard_fw_estop(self.fw), "estop")
 
-    def reset_fault(self) -> int:
+    def reset_fault(self) -> None:
+        """Clear the latched faults; GardStateError while a cause persists."""
+        check(self.try_reset_fault(), f"reset_fault in state {self.state} (faults {self.faults})")
+
+    def try_reset_fault(self) -> int:
+        """reset_fault's C status (GARD_OK, or GARD_ESTATE while a cause persists)."""
         return lib.gard_fw_reset_fault(self.fw)
 
     # -- state ----------------------------------------------------------------
@@ -317,14 +305,21 @@ class EmulatedDevice:
         """The last move_to reached its target (the motion flags)."""
         return bool(self.telemetry.motion_flags & names.MOTION_FLAG_ARRIVED)
 
-    @property
-    def faults(self) -> tuple[list[str], str]:
-        """(latched fault names, the first one)."""
+    def _faults(self) -> tuple[list[str], str]:
         mask = ffi.new("uint32_t *")
         first = ffi.new("gard_fw_fault_t *")
         lib.gard_fw_faults(self.fw, mask, first)
-        return fault_names(mask[0]), (ffi.string(lib.gard_fw_fault_name(first[0])).decode()
-                                      if first[0] else "none")
+        return names.fault_names(mask[0]), names.FAULTS[first[0]]
+
+    @property
+    def faults(self) -> list[str]:
+        """The latched faults' names."""
+        return self._faults()[0]
+
+    @property
+    def first_fault(self) -> str:
+        """The root cause's name ("none" when no fault is latched)."""
+        return self._faults()[1]
 
     @property
     def telemetry(self):
@@ -340,9 +335,9 @@ class EmulatedDevice:
         t0 = self.rig.now_us()
         while not predicate(self):
             if self.rig.now_us() - t0 > timeout_s * 1e6:
-                names, first = self.faults
+                latched, first = self._faults()
                 raise GardStateError(f"condition not met within {timeout_s} s; state {self.state}, "
-                                     f"faults {names or 'none'} (first {first})")
+                                     f"faults {latched or 'none'} (first {first})")
             self.run_for(step_s)
         return (self.rig.now_us() - t0) / 1e6
 
@@ -353,9 +348,18 @@ class EmulatedDevice:
             self.home()
         t += self.run_until(lambda d: d.state in ("ready", "protective_stop"), timeout_s)
         if self.state != "ready":
-            names, first = self.faults
-            raise GardStateError(f"device did not reach READY: state {self.state}, faults {names} (first {first})")
+            latched, first = self._faults()
+            raise GardStateError(f"device did not reach READY: state {self.state}, faults {latched} (first {first})")
         return t
+
+    def wait_state(self, *states: str, timeout_s: float = 30.0, poll_s: float = 0.01) -> str:
+        """Run the emulator until the state is one of ``states``; the state
+        (GardTimeout, naming the state and faults, after timeout_s)."""
+        try:
+            self.run_until(lambda d: d.state in states, timeout_s, poll_s)
+        except GardStateError as e:
+            raise GardTimeout(f"device state did not become {states}: {e}") from None
+        return self.state
 
     def start_recording(self) -> None:
         self._record = []

@@ -573,16 +573,15 @@ def run(sc: dict, out_dir: Optional[Path] = None, progress=None, via: str = "hil
     t0_us = rig.now_us()
     rig.set_patient(make_patient(sc, built, t0_us / 1e6))
     _schedule_faults(sc, rig, t0_us)
-    dev.run_mode(sc["mode"]["name"])
+    dev.run(sc["mode"]["name"])
     if progress:
         progress(f"{sc['name']}: running {sc['duration_s']} s of {sc['mode']['name']}")
     tel = dev.record(float(sc["duration_s"]))
     res = evaluate(sc, built, tel, rig)
     res.update({"name": sc["name"], "plant": plant.spec, "boot_and_home_s": boot_s, "final_state": dev.state,
-                "faults": dev.faults[0]})
+                "faults": dev.faults})
     if out_dir is not None:
-        _write_outputs(out_dir, force, res,
-                       lambda f: np.savez_compressed(f, **{k: getattr(tel, k) for k in tel.__dataclass_fields__}))
+        _write_outputs(out_dir, force, res, tel.save)
     res["_telemetry"] = tel
     res["_built"] = built
     return res
@@ -600,7 +599,11 @@ def evaluate(sc: dict, built: Built, tel, rig, lag: int = 1) -> dict:
     skip = int(np.searchsorted(t, float(sc.get("metrics", {}).get("skip_s", 0.0))))
     pos = tel.pos_mm[skip:]
     out = {"ticks": len(tel), "duration_s": float(sc["duration_s"])}
-    for pre, p in (("", pos), ("handle_", tel.true_pos_mm[skip:])):
+    handle = None if tel.true_pos_mm is None else tel.true_pos_mm[skip:]  # None: a device has no such sensor
+    for pre, p in (("", pos), ("handle_", handle)):
+        if p is None:
+            out[pre + "mae_mm"] = out[pre + "max_outside_mm"] = None
+            continue
         d = metrics.distance_outside(built.mrm, p)
         # (far from any permitted cell, e.g. in a zone around a point: not a restriction metric)
         out[pre + "mae_mm"] = float(np.mean(d)) if np.all(np.isfinite(d)) else None
@@ -621,22 +624,6 @@ def evaluate(sc: dict, built: Built, tel, rig, lag: int = 1) -> dict:
     if p.get("kind") == "hold" and built.spring is not None:
         out.update(_hold_points(sc, built, tel))
     return out
-
-
-@dataclass
-class _DeviceTelemetry:
-    """pygard.device telemetry under the names evaluate() reads."""
-
-    t_s: np.ndarray
-    pos_mm: np.ndarray
-    true_pos_mm: np.ndarray
-    vel_mm_s: np.ndarray
-    desired_mm_s: np.ndarray
-    force_n: np.ndarray
-    state: np.ndarray
-
-    def __len__(self):
-        return len(self.t_s)
 
 
 # HIL runs start with the device parked near its home corner (the homing seek takes 0.5 s,
@@ -704,7 +691,7 @@ def run_device(sc: dict, out_dir: Optional[Path] = None, progress=None, factor: 
     channel = f"gard-{uuid.uuid4().hex[:8]}"
     with EmulatedBench(ctrl, channel=channel, factor=factor, seed=int(sc.get("seed", 1))) as bench:
         rig = bench.rig
-        with GardDevice.connect("virtual", channel) as dev:
+        with GardDevice.connect("virtual", channel, clock=bench.clock) as dev:  # rows in the rig's time
             dev.wait_state("homing", "ready", timeout_s=60)
             if not dev.homed:
                 dev.home()
@@ -729,8 +716,7 @@ def run_device(sc: dict, out_dir: Optional[Path] = None, progress=None, factor: 
             t = dev.record(until=lambda: rig.now_us() >= end_us)
             final = dev.state
             faults = dev.faults
-    tel = _DeviceTelemetry(t_s=np.arange(len(t)) * 0.01, pos_mm=t.pos_mm, true_pos_mm=t.pos_mm, vel_mm_s=t.vel_mm_s,
-                           desired_mm_s=t.target_mm_s, force_n=t.force_n, state=t.state)
+    tel = t
     res_ = evaluate(sc, built, tel, None, lag=0)
     res_.update({"name": sc["name"], "via": "device", "plant": "ideal", "boot_and_home_s": boot_s, "final_state": final,
                  "faults": faults, "map_upload_wall_s": upload_wall, "telemetry_rows": len(t)})

@@ -330,7 +330,7 @@ def test_no_emcy_while_stopped_and_the_fault_is_told_on_leaving_it(virtual):
     assert n.frames[-1][1] == b"\x04"
     fault = n.rig.faults.now(DriverFault(1))
     n.rig.run_for(500_000)
-    assert n.device.faults[0], "the injected drive fault did not latch"
+    assert n.device.faults, "the injected drive fault did not latch"
     assert seen == [], [hex(e.code) for e in seen]
     n.nmt.send_command(0x80)                            # PRE-OPERATIONAL
     n.rig.run_for(100_000)

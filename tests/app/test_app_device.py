@@ -139,7 +139,7 @@ def test_the_e_stop_on_the_page_stops_the_device(app_server, console, shots):
     assert fw.state == "running", (fw.faults, app_log(app_server))
     console.get_by_role("button", name="E-STOP").click()
     wait_until(lambda: fw.state == "protective_stop", 5, "protective stop")
-    assert "EXTERNAL" in fw.faults[0]
+    assert "external" in fw.faults
     console.wait_for_function("window.gard.status.words.startsWith('stopped')", timeout=15000)
     assert "e-stop" in console.get_by_role("status", name="Device state").inner_text()
     console.screenshot(path=str(shots / "console-estop.png"))
@@ -244,7 +244,7 @@ def test_closing_the_last_tab_halts_the_device(app_server, browser, console):
     wait_until(lambda: fw.state == "running", 30, "running")
     console.close()
     wait_until(lambda: fw.state == "ready", 10, "the device halted when the page closed")
-    assert fw.faults[0] == []          # a halt, not a fault
+    assert fw.faults == []          # a halt, not a fault
 
 
 def test_a_lost_network_halts_the_device(app_server, browser):
@@ -274,5 +274,5 @@ def test_a_killed_server_stops_the_device(app_server, browser):
     svc.loop.call_soon_threadsafe(svc._watch_task.cancel)   # the whole process is gone:
     svc.link.abandon()                                       # no presence halt, no heartbeat
     wait_until(lambda: fw.state == "protective_stop", 15, "protective stop on the lost heartbeat")
-    assert "HOST_LINK" in fw.faults[0]
+    assert "host_link" in fw.faults
     page.close()

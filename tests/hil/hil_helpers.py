@@ -84,7 +84,7 @@ class HilDevice(EmulatedDevice):
 
     @property
     def fault_names(self) -> list:
-        return self.faults[0]
+        return [n.upper() for n in self.faults]  # the C spelling the fault tables use
 
     def true_pos(self) -> np.ndarray:
         return np.array(self.rig.position_mm())
@@ -164,7 +164,7 @@ def assert_protective_stop(dev: HilDevice, tel: Tel, fault: str, t_inject_us: in
     detect_ms = (tel.t_us[k] - t_inject_us) / 1000.0
     if max_detect_ms is not None:
         assert detect_ms <= max_detect_ms, f"{fault} detected {detect_ms} ms after injection (> {max_detect_ms})"
-    LATENCIES[label or fault] = (detect_ms, latency, fault, dev.faults[1])
+    LATENCIES[label or fault] = (detect_ms, latency, fault, dev.first_fault.upper())
     return latency
 
 
@@ -192,7 +192,7 @@ def assert_reset_refused(dev: HilDevice, what: str = "", pending_ok: bool = Fals
     reset that the firmware refuses by itself), and the device stays in the protective stop
     without moving and without a drive enabled."""
     names = list(dev.fault_names)
-    r = dev.reset_fault()
+    r = dev.try_reset_fault()
     if not pending_ok:
         assert r == GARD_ESTATE, f"{what}: reset_fault() returned {r} while the cause persists"
     else:
@@ -213,7 +213,7 @@ def assert_reset_refused(dev: HilDevice, what: str = "", pending_ok: bool = Fals
 def assert_reset_recovers(dev: HilDevice, rehome: bool, what: str = "", timeout_s: float = 3.0) -> list:
     """The cause removed: reset_fault() is accepted and the device comes back (homing again when
     the position reference was lost), then moves on command. Returns the states it went through."""
-    r = dev.reset_fault()
+    r = dev.try_reset_fault()
     assert r == GARD_OK, f"{what}: reset refused after the cause was removed (faults {dev.faults})"
     dev.start_recording()
     try:
@@ -231,7 +231,7 @@ def assert_reset_recovers(dev: HilDevice, rehome: bool, what: str = "", timeout_
     # and it moves again on command
     x, y = dev.telemetry.pos_mm[0], dev.telemetry.pos_mm[1]
     gx = x + 10.0 if x < 300 else x - 10.0
-    dev.move_to(gx, y, speed_mm_s=50.0, timeout_s=2.0)
+    dev.move_to(gx, y, speed_mm_s=50.0, wait_s=2.0)
     assert abs(dev.rig.position_mm()[0] - gx) < 0.05, "no motion after the reset"
     dev.halt()
     return seen
@@ -240,7 +240,7 @@ def assert_reset_recovers(dev: HilDevice, rehome: bool, what: str = "", timeout_
 def assert_redetected_after_reset(dev: HilDevice, fault: str, seconds: float = 1.5, what: str = "") -> Tel:
     """For a cause the firmware cannot see at rest: the reset is accepted, but the fault is found
     again before anything moves, and the device ends in the protective stop."""
-    r = dev.reset_fault()
+    r = dev.try_reset_fault()
     assert r == GARD_OK, r
     tel = dev.rec(seconds)
     assert dev.state == "protective_stop" and fault in dev.fault_names, (

@@ -21,7 +21,7 @@ def run(seed):
     t0 = dev.now_us * 1e-6
     dev.rig.set_patient(P.SpringHand(P.circle(E.CENTER, 130.0, 8.0, t0_s=t0), stiffness_n_mm=0.1,
                                      max_force_n=30.0, tremor_n=1.0) + P.ForceNoise(3.8))
-    dev.run_mode("aan_hard")
+    dev.run("aan_hard")
     dev.run_for(1.0)
     drop = dev.rig.faults.at(dev.now_us + 100_000, CanDrop(cob_ids=[0x182], probability=0.3))
     dev.run_for(0.3)

@@ -40,7 +40,7 @@ def moving(device_factory, request):
     Indirect parameter "mcu": the firmware configured as the STM32 port runs it."""
     config = EmulatedDevice.MCU_CONFIG if getattr(request, "param", None) == "mcu" else None
     dev = boot(device_factory(seed=1, config=config))
-    dev.move_to(*MOVE_TO, speed_mm_s=MOVE_SPEED, wait=False)
+    dev.move_to(*MOVE_TO, speed_mm_s=MOVE_SPEED, wait_s=None)
     dev.run_for(0.2)
     assert dev.state == "running" and np.hypot(*dev.rig.velocity_mm_s()) > 0.9 * MOVE_SPEED
     return dev
@@ -69,7 +69,7 @@ def test_can_drop_tpdo1_drive_comm(moving):
     f = CanDrop(cob_ids=[TPDO1_X])
     tel, t = inject(dev, f, 0.3)
     assert_protective_stop(dev, tel, "DRIVE_COMM", t, "can_drop_tpdo1", max_detect_ms=7.0)
-    assert dev.faults[1] == "DRIVE_COMM"
+    assert dev.first_fault == "drive_comm"
     assert f.hits > 0
     assert_standstill(settled(tel), "TPDO1 lost")
     assert_stays_stopped(dev, 0.5, "TPDO1 still lost")
@@ -98,12 +98,12 @@ def test_can_drop_rpdo1_following(device_factory):
     when the command changes (the move brakes), and the relay, the channel that works without CAN,
     stops the axis."""
     dev = boot(device_factory(seed=1))
-    dev.move_to(80.0, 60.0, speed_mm_s=MOVE_SPEED, wait=False)
+    dev.move_to(80.0, 60.0, speed_mm_s=MOVE_SPEED, wait_s=None)
     dev.run_for(0.2)
     f = CanDrop(cob_ids=[RPDO1_X])
     tel, t = inject(dev, f, 1.0)
     assert_protective_stop(dev, tel, "FOLLOWING", t, "can_drop_rpdo1")
-    assert dev.faults[1] == "FOLLOWING"
+    assert dev.first_fault == "following"
     k = tel.any_fault_tick()
     # the drive kept the old target: the axis overran the commanded ramp when it was caught
     assert abs(tel.true_vel_mm_s[k, 0]) > 10.0
@@ -116,7 +116,7 @@ def test_can_drop_rpdo1_following(device_factory):
 def test_can_drop_rpdo1_near_soft_limit_stays_inside(device_factory):
     dev = boot(device_factory(seed=1))
     dev.move_to(560.0, 300.0, speed_mm_s=160.0)
-    dev.move_to(SOFT_MAX[0], 300.0, speed_mm_s=160.0, wait=False)
+    dev.move_to(SOFT_MAX[0], 300.0, speed_mm_s=160.0, wait_s=None)
     tel, t = inject(dev, CanDrop(cob_ids=[RPDO1_X]), 1.2, lead_s=0.3)
     assert dev.state == "protective_stop"
     assert_within_soft_limits(tel, "RPDO lost near the +x soft limit")
@@ -187,7 +187,7 @@ def test_can_crc_errors_bus_off(moving):
     f = CanCorrupt(cob_ids=[RPDO1_X], mode="crc")
     tel, t = inject(dev, f, 0.3)
     assert_protective_stop(dev, tel, "CAN_BUS_OFF", t, "can_crc_bus_off", max_detect_ms=10.0)
-    assert dev.faults[1] == "CAN_BUS_OFF"
+    assert dev.first_fault == "can_bus_off"
     assert f.hits >= 32
     assert_standstill(settled(tel), "bus-off")
     # the controller recovers from bus-off by itself (128 x 11 recessive bits), so at reset time the
@@ -221,7 +221,7 @@ def test_can_outage_recovers_after_a_reset_during_it(moving):
     dev.rig.faults.clear(f)
     dev.run_for(0.1)
     for _ in range(3):
-        assert dev.reset_fault() == GARD_OK
+        assert dev.try_reset_fault() == GARD_OK
         dev.run_for(1.5)
         if dev.state != "protective_stop":
             break
@@ -234,7 +234,7 @@ def test_driver_silent(moving):
     f = DriverSilent(contract.NODE_X)
     tel, t = inject(dev, f, 0.3)
     assert_protective_stop(dev, tel, "DRIVE_COMM", t, "driver_silent", max_detect_ms=7.0)
-    assert dev.faults[1] == "DRIVE_COMM"
+    assert dev.first_fault == "drive_comm"
     assert_standstill(settled(tel), "driver silent")
     # heartbeat missing: the documented persisting cause of DRIVE_COMM
     assert_reset_refused(dev, "driver still silent")
@@ -256,7 +256,7 @@ def test_driver_fault(moving):
     f = DriverFault(contract.NODE_Y)        # overcurrent 0x2310, cleared by a fault reset
     tel, t = inject(dev, f, 0.3)
     assert_protective_stop(dev, tel, "DRIVE_FAULT", t, "driver_fault", max_detect_ms=2.0)
-    assert dev.faults[1] == "DRIVE_FAULT"
+    assert dev.first_fault == "drive_fault"
     k = tel.any_fault_tick()
     assert tel.drive_state[k, 1] in (CIA402["fault_reaction"], CIA402["fault"])
     assert_standstill(settled(tel), "driver fault")
@@ -315,7 +315,7 @@ def test_limit_switch_stuck_closed_while_homed(moving):
     f = LimitStuck("x", closed=True)
     tel, t = inject(dev, f, 0.2)
     assert_protective_stop(dev, tel, "LIMIT_SWITCH", t, "limit_stuck_closed_homed", max_detect_ms=7.0)
-    assert dev.faults[1] == "LIMIT_SWITCH"
+    assert dev.first_fault == "limit_switch"
     assert_standstill(settled(tel), "switch stuck closed")
     assert_stays_stopped(dev, 0.3, "switch stuck, no reset")
     dev.rig.faults.clear(f)
@@ -350,7 +350,7 @@ def test_tick_overrun_tick_missed(moving):
     f = TickOverrun(2000)
     tel, t = inject(dev, f, 0.2, until_s=0.05)
     assert_protective_stop(dev, tel, "TICK_MISSED", t, "tick_overrun_2ms", max_detect_ms=4.0)
-    assert dev.faults[1] == "TICK_MISSED"
+    assert dev.first_fault == "tick_missed"
     assert dev.rig.ticks_missed > 0
     k = tel.any_fault_tick()
     assert tel.tick_gap_us[k] > 2500
@@ -363,7 +363,7 @@ def test_tick_rate_halved_is_a_timing_fault(moving):
     dev = moving
     tel, t = inject(dev, TickOverrun(1500), 0.3)
     if dev.fault_names:
-        assert dev.faults[1] in ("TICK_MISSED", "TICK_OVERRUN"), dev.faults
+        assert dev.first_fault in ("tick_missed", "tick_overrun"), dev.faults
     else:
         pytest.fail("500 Hz control rate (half the configured 1 kHz) ran on with no fault")
 
@@ -396,7 +396,7 @@ def test_host_link_loss_jog_dead_man(ready_device):
     timer.cancel()
     assert refreshes and max(refreshes) < t and max(refreshes) > t - 60_000
     assert_protective_stop(dev, tel, "HOST_LINK", t, "host_link_loss_dead_man", max_detect_ms=252.0)
-    assert dev.faults[1] == "HOST_LINK"
+    assert dev.first_fault == "host_link"
     k = tel.any_fault_tick()
     assert (tel.t_us[k] - max(refreshes)) / 1000 == pytest.approx(250.0, abs=1.5)
     assert_standstill(settled(tel), "link lost")
@@ -410,16 +410,16 @@ def test_axis_jam(moving):
     f = AxisJam("x")
     tel, t = inject(dev, f, 0.3)
     assert_protective_stop(dev, tel, "FOLLOWING", t, "axis_jam", max_detect_ms=52.0)
-    assert dev.faults[1] == "FOLLOWING"
+    assert dev.first_fault == "following"
     assert_standstill(settled(tel), "jammed")
     assert_stays_stopped(dev, 0.3, "jammed, no reset")
     # a jam at rest is invisible (FOLLOWING persists only while an axis moves): the reset is
     # accepted, and the next motion finds it again before the axis can go anywhere
-    assert dev.reset_fault() == GARD_OK
+    assert dev.try_reset_fault() == GARD_OK
     dev.run_until(lambda d: d.state == "ready", 2.0)
     p0 = dev.true_pos()
     x, y = dev.telemetry.pos_mm[0], dev.telemetry.pos_mm[1]
-    dev.move_to(x + 20.0, y, speed_mm_s=50.0, wait=False)
+    dev.move_to(x + 20.0, y, speed_mm_s=50.0, wait_s=None)
     tel2 = dev.rec(0.3)
     assert dev.state == "protective_stop" and "FOLLOWING" in dev.fault_names
     assert abs(dev.true_pos()[0] - p0[0]) == 0.0

@@ -63,7 +63,7 @@ def run_on_device(device_factory, config, ctrl, start, mode, patient, seconds, p
     dev.move_to(*start, speed_mm_s=150.0)
     if patient is not None:
         dev.rig.set_patient(patient)
-    dev.run_mode(mode)
+    dev.run(mode)
     tel = dev.rec(seconds)
     assert dev.state == "running" and not dev.fault_names, dev.fault_names
     # a PI drive against Coulomb friction creeps to rest within ~0.1 s of the ramp's end

@@ -36,7 +36,7 @@ def test_homing_switch_never_found(device_factory):
     dev = device_factory(rig_config=rc)
     x0 = dev.true_pos()[0]
     tel, t = home_with(dev, LimitStuck("x", closed=False), 40.0)
-    assert dev.state == "protective_stop" and dev.faults[1] == "HOMING", dev.faults
+    assert dev.state == "protective_stop" and dev.first_fault == "homing", dev.faults
     assert_protective_stop(dev, tel, "HOMING", t, "homing_switch_never_found", soft_limits=False)
     k = tel.any_fault_tick()
     assert tel.homing_phase[k - 1, 0] == HOMING["seek"]            # the alarm came in the seek
@@ -74,7 +74,7 @@ def test_homing_switch_stuck_closed(device_factory):
     y0 = dev.true_pos()[1]
     f = LimitStuck("y", closed=True)
     tel, t = home_with(dev, f, 10.0)
-    assert dev.state == "protective_stop" and dev.faults[1] == "HOMING", dev.faults
+    assert dev.state == "protective_stop" and dev.first_fault == "homing", dev.faults
     assert_protective_stop(dev, tel, "HOMING", t, "homing_switch_stuck_closed", soft_limits=False)
     k = tel.any_fault_tick()
     assert tel.homing_phase[k - 1, 1] == HOMING["backoff"]          # engaged at start -> back-off
@@ -84,7 +84,7 @@ def test_homing_switch_stuck_closed(device_factory):
     assert_stays_stopped(dev, 0.2, "alarm latched")
     # HOMING has no persisting cause: the reset is accepted and homing must be commanded again;
     # with the switch still stuck it ends in the same alarm
-    assert dev.reset_fault() == GARD_OK
+    assert dev.try_reset_fault() == GARD_OK
     dev.run_until(lambda d: d.state == "homing", 3.0)
     assert not dev.homed
     with pytest.raises(GardStateError):
@@ -94,7 +94,7 @@ def test_homing_switch_stuck_closed(device_factory):
     assert dev.state == "protective_stop" and "HOMING" in dev.fault_names
     # the switch repaired: reset, home, READY
     dev.rig.faults.clear(f)
-    assert dev.reset_fault() == GARD_OK
+    assert dev.try_reset_fault() == GARD_OK
     dev.run_until(lambda d: d.state == "homing", 3.0)
     dev.home()
     tel = dev.rec_until(lambda d: d.state in ("ready", "protective_stop"), 20.0)

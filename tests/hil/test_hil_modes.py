@@ -24,7 +24,7 @@ def start_mode(dev, start, mode, patient=None):
     assert np.hypot(*(dev.true_pos() - np.array(start))) < 0.05
     if patient is not None:
         dev.rig.set_patient(patient)
-    dev.run_mode(mode)
+    dev.run(mode)
     assert dev.state == "running"
 
 

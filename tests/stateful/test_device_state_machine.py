@@ -48,12 +48,12 @@ class Device(RuleBasedStateMachine):
 
     @rule(mode=st.sampled_from(MODES))
     def run_mode(self, mode):
-        self._command(self.dev.run_mode, mode)
+        self._command(self.dev.run, mode)
         self._run(0.05)
 
     @rule()
     def move_to_start(self):
-        self._command(lambda: self.dev.move_to(*self.start, speed_mm_s=120.0, wait=False))
+        self._command(lambda: self.dev.move_to(*self.start, speed_mm_s=120.0, wait_s=None))
         self._run(0.1)
 
     @rule(fx=st.floats(-30, 30), fy=st.floats(-30, 30))
@@ -88,7 +88,7 @@ class Device(RuleBasedStateMachine):
 
     @rule()
     def reset(self):
-        self.dev.reset_fault()
+        self._command(self.dev.reset_fault)  # refused while a cause persists
         self._run(0.3)
 
     @rule()

@@ -290,7 +290,7 @@ def test_device_telemetry_objects_are_stored_column_by_column(store):
     t = np.arange(n) / 100.0
     tel = Telemetry(t_s=t, pos_mm=np.column_stack([t, 2 * t]), vel_mm_s=np.column_stack([3 * t, 4 * t]),
                     force_n=np.column_stack([5 * t, 6 * t]), state=np.full(n, 4), mode=np.full(n, 2),
-                    fault=np.zeros(n, int), flags=np.arange(n), target_mm_s=np.column_stack([7 * t, 8 * t]))
+                    first_fault=np.zeros(n, int), flags=np.arange(n), desired_mm_s=np.column_stack([7 * t, 8 * t]))
     rec = store.start_trial(store.start_session(store.add_patient("left").id).id, "transparent")
     rec.append(tel)
     got = store.telemetry(rec.end().id)
