@@ -5,8 +5,9 @@ The front door: the library's public classes are attributes of the package
 ``pygard.GardError``...), imported on first use so that ``import pygard``
 (and the ``gard`` command line) stays cheap. The layers below it
 (docs/architecture.md): the C binding (``pygard._gard``, ``pygard.core``),
-maps and metrics, the device client (``pygard.device``, its named objects
-``pygard.device_od``), simulation (``pygard.hil``, ``pygard.scenario``,
+maps and metrics, the device front-end (``pygard.frontend.Device``, its telemetry
+``pygard.telemetry``), the CANopen client (``pygard.device``, its named objects
+``pygard.device_od``), the package data (``pygard.resources``), simulation (``pygard.hil``, ``pygard.scenario``,
 ``pygard.experiments``) and the CLI (``pygard.cli``).
 """
 import importlib
@@ -18,8 +19,9 @@ _EXPORTS = {
     "GardError": "errors", "GardInvalidArgument": "errors", "GardOutOfRange": "errors",
     "GardOutOfMemory": "errors", "GardStateError": "errors", "GardTimeout": "errors", "GardIOError": "errors",
     "GardDevice": "device", "GardDeviceError": "device",
+    "Device": "frontend", "Telemetry": "telemetry",
 }
-_MODULES = ("maps", "metrics", "device", "device_od", "names", "errors")
+_MODULES = ("maps", "metrics", "device", "device_od", "names", "errors", "frontend", "telemetry", "resources")
 
 __all__ = sorted(_EXPORTS) + list(_MODULES)
 
