@@ -13,6 +13,7 @@ const char *gard_mode_name(uint32_t mode);
 const char *gard_flag_name(uint32_t bit);
 
 #define GARD_TILE ...
+#define GARD_GRID_MAX_SIDE ...
 
 typedef struct {
     uint16_t width; uint16_t height; uint16_t tiles_x; uint16_t tiles_y;
