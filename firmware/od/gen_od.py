@@ -4,7 +4,7 @@
     python firmware/od/gen_od.py --check  # exit 1 (naming the file) when an output differs
 
 Reads firmware/od/objects.toml and writes:
-  firmware/src/device_od_table.c, firmware/src/device_od_table.h  the table the firmware walks
+  firmware/src/device_od_table.h                                  the table the firmware walks
   firmware/gard.eds                                               the EDS of a CANopen master
   pygard/device_od.py                                             pygard's named objects
   docs/device-od.md (between its od-* markers)                    the object tables
@@ -31,7 +31,6 @@ from typing import Optional
 
 ROOT = Path(__file__).resolve().parents[2]
 SOURCE = ROOT / "firmware" / "od" / "objects.toml"
-OUT_C = ROOT / "firmware" / "src" / "device_od_table.c"
 OUT_H = ROOT / "firmware" / "src" / "device_od_table.h"
 OUT_EDS = ROOT / "firmware" / "gard.eds"
 OUT_PY = ROOT / "pygard" / "device_od.py"
@@ -72,8 +71,11 @@ class CFacts:
 
     @staticmethod
     def _walk(obj, path: str):
-        for part in re.findall(r"[A-Za-z_][A-Za-z0-9_]*|\[\d+\]", path):
-            obj = obj[int(part[1:-1])] if part.startswith("[") else getattr(obj, part)
+        try:
+            for part in re.findall(r"[A-Za-z_][A-Za-z0-9_]*|\[\d+\]", path):
+                obj = obj[int(part[1:-1])] if part.startswith("[") else getattr(obj, part)
+        except (AttributeError, IndexError) as e:
+            raise DescriptionError(f"no C member {path!r} ({e})") from None
         return obj
 
     def value(self, text: str):
@@ -85,7 +87,10 @@ class CFacts:
             return v
         m = CONST.match(text)
         if m:
-            v = int(getattr(self.lib, m.group(1)))
+            try:
+                v = int(getattr(self.lib, m.group(1)))
+            except AttributeError:
+                raise DescriptionError(f"no C constant {m.group(1)} in the binding") from None
             if m.group(2):
                 v += int(m.group(3)) * (1 if m.group(2) == "+" else -1)
             return v
@@ -125,6 +130,7 @@ class Entry:
     high: object = None
     low_open: bool = False
     range_by: Optional[str] = None
+    default_outside: str = ""  # why the boot value lies outside the range a write must be in
     row: int = -1
     # resolved limits: (ref entry or None, offset) for C, and the EDS number
     c_low: tuple = (None, None)
@@ -145,7 +151,10 @@ def _sub_entries(o: dict) -> list[Entry]:
     subs = o.get("sub", [])
     out = []
     if not any(s.get("sub") == 0 for s in subs):
-        top = len(subs)
+        top, n = 0, 1  # CiA 301: the highest sub-index, not the count (a record may skip one)
+        for s in subs:
+            top = n = int(s.get("sub", n))
+            n += 1
         out.append(Entry(idx, 0, "Highest sub-index supported", "U8", "ro", o, value=top, default=top))
     n = 1
     for s in subs:
@@ -156,7 +165,8 @@ def _sub_entries(o: dict) -> list[Entry]:
 
 
 _KEYS = {"name", "type", "access", "config", "lock", "pdo", "unit", "doc", "py", "bind", "hook", "value",
-         "node_cob", "default", "init", "low", "high", "low_open", "range_by", "sub", "bits", "values"}
+         "node_cob", "default", "init", "low", "high", "low_open", "range_by", "sub", "bits", "values",
+         "default_outside"}
 
 
 def _entry(idx: int, sub: int, d: dict, o: dict, is_var: bool = False) -> Entry:
@@ -174,7 +184,8 @@ def _entry(idx: int, sub: int, d: dict, o: dict, is_var: bool = False) -> Entry:
               lock=tuple(d.get("lock", ())), pdo=bool(d.get("pdo")), unit=d.get("unit", ""), doc=d.get("doc", ""),
               py=d.get("py", ""), bind=d.get("bind"), hook=d.get("hook"), value=d.get("value"),
               node_cob=bool(d.get("node_cob")), default=d.get("default"), init=d.get("init"),
-              low=d.get("low"), high=d.get("high"), low_open=bool(d.get("low_open")), range_by=d.get("range_by"))
+              low=d.get("low"), high=d.get("high"), low_open=bool(d.get("low_open")), range_by=d.get("range_by"),
+              default_outside=d.get("default_outside", ""))
     return e
 
 
@@ -287,6 +298,12 @@ class OD:
             setattr(e, f"eds_{side}", eds)
         if e.range_by == "hook":
             e.c_low = e.c_high = (None, None)
+        if isinstance(e.default, (int, float)) and e.access != "ro" and not e.default_outside:
+            lo, hi = e.eds_low, e.eds_high
+            if (lo is not None and (e.default < lo or (e.low_open and e.default <= lo))) or \
+                    (hi is not None and e.default > hi):
+                raise DescriptionError(f"{e.key}: default {e.default} outside its range [{lo}, {hi}] "
+                                       "(a master writing back what it read would be refused)")
 
     def _limit(self, e: Entry, v) -> tuple:
         """((ref entry or None, C number or None), EDS number) of a limit."""
@@ -322,8 +339,12 @@ def _f32_text(v: float) -> str:
     for digits in range(1, 10):
         s = f"{v:.{digits}g}"
         if _f32(float(s)) == v:
-            return s
-    return repr(v)
+            break
+    else:
+        s = repr(v)
+    if "e" in s and 1e-4 <= abs(v) < 1e9:  # positional where it is short: 160, not 1.6e+02
+        s = f"{float(s):f}".rstrip("0").rstrip(".")
+    return s
 
 
 def _next_up(v: float) -> float:
@@ -337,188 +358,25 @@ def _next_up(v: float) -> float:
 
 # -- C ------------------------------------------------------------------------------
 
-def _bits_f(v: float) -> int:
-    return struct.unpack("<I", struct.pack("<f", float(v)))[0]
-
-
-def _c_raw(e: Entry, v) -> str:
-    if e.type == "R32":
-        return f"0x{_bits_f(v):08X}u /* {_f32_text(v)} */" if not math.isinf(v) else \
-            ("0x7F800000u /* inf */" if v > 0 else "0xFF800000u /* -inf */")
-    if e.type == "I32":
-        return f"0x{int(v) & 0xFFFFFFFF:08X}u"
-    return f"0x{int(v):X}u" if int(v) > 9 else f"{int(v)}u"
-
-
-def _c_limit(e: Entry, side: str) -> tuple[str, str]:
-    """(ref row, raw C limit) of one side."""
-    ref, v = getattr(e, f"c_{side}")
-    lo_full, hi_full = INT_RANGE.get(e.type, (-math.inf, math.inf))
-    full = lo_full if side == "low" else hi_full
-    if ref is not None:
-        return str(ref.row), _c_raw(e, v)
-    if v is None:
-        return "GARD_OD_NO_REF", _c_raw(e, full)
-    if isinstance(v, str):  # a C constant (its name, so the table follows the header)
-        m = CONST.match(v)
-        expr = m.group(1) + (f" {m.group(2)} {m.group(3)}" if m.group(2) else "")
-        return "GARD_OD_NO_REF", f"(uint32_t)({expr})"
-    return "GARD_OD_NO_REF", _c_raw(e, v)
-
-
-def _c_bind(e: Entry) -> tuple[str, str, str]:
-    """(bind kind, offset, csize) C expressions."""
-    if e.type == "VSTR":
-        return "GARD_OD_STRING", "0u", "0u"
-    if e.value is not None:
-        return ("GARD_OD_NODE" if e.node_cob else "GARD_OD_CONST"), "0u", "0u"
-    if e.bind is None:
-        return "GARD_OD_HOOKED", "0u", "0u"
-    base, _, member = e.bind.partition(".")
-    ctype = {"fw": "gard_fw_t", "params": "gard_ctrl_params_t"}.get(base)
-    if ctype is None or not member:
-        raise DescriptionError(f"{e.key}: bind must be fw.<member> or params.<member>, got {e.bind!r}")
-    return ("GARD_OD_FW" if base == "fw" else "GARD_OD_PARAM",
-            f"(uint16_t)offsetof({ctype}, {member})", f"(uint8_t)sizeof((({ctype} *)0)->{member})")
-
-
-def _flags(e: Entry) -> str:
-    f = []
-    if e.access in ("ro", "rw"):
-        f.append("GARD_OD_READ")
-    if e.access in ("rw", "wo"):
-        f.append("GARD_OD_WRITE")
-    if e.config:
-        f.append("GARD_OD_CONFIG")
-    if e.low_open:
-        f.append("GARD_OD_LOW_OPEN")
-    if e.pdo:
-        f.append("GARD_OD_PDO")
-    for k in e.lock:
-        if k not in ("commit", "edit"):
-            raise DescriptionError(f"{e.key}: lock must name commit or edit")
-        f.append(f"GARD_OD_LOCK_{k.upper()}")
-    if e.init == "boot":
-        f.append("GARD_OD_INIT_BOOT")
-    elif e.init == "comm":
-        f.append("GARD_OD_INIT_BOOT | GARD_OD_INIT_COMM")
-    elif e.init is not None:
-        raise DescriptionError(f"{e.key}: init must be boot or comm")
-    if e.range_by == "hook":
-        f.append("GARD_OD_RANGE_HOOK")
-    return " | ".join(f) or "0u"
-
-
 def _macro(name: str) -> str:
     return re.sub(r"[^A-Z0-9]+", "_", name.upper()).strip("_")
 
 
-def c_header(od: OD) -> str:
-    n = len(od.entries)
-    hooks = ",\n".join(f"    GARD_OD_HOOK_{_macro(h)}" for h in od.hooks)
-    rows = "\n".join(f"#define GARD_OD_ROW_{_macro(e.py)} {e.row}u /* {e.key} {e.name} */"
-                     for e in od.entries if e.py)
-    extra = []
-    for o in od.objects:
-        for key, prefix in (("bits", "STATUS"), ("values", _macro(o["name"]))):
-            for item in o.get(key, []):
-                v = (f"(1u << {item[0]})" if key == "bits" else f"{item[0]}u")
-                extra.append(f"#define GARD_OD_{prefix}_{_macro(item[1])} {v} /* {item[2]} */")
-    nr = sum(1 for p in od.pdos if p["kind"] == "rpdo")
-    nt = len(od.pdos) - nr
-    most = max((len(p["map"]) for p in od.pdos), default=1)
-    return f"""/* {GENERATED}
- * The object dictionary's table (gard_od.h): {n} entries in (index, sub) order. */
-#ifndef GARD_DEVICE_OD_TABLE_H
-#define GARD_DEVICE_OD_TABLE_H
-
-#include "gard_od.h"
-
-#define GARD_OD_ENTRIES {n}u
-#define GARD_OD_NODE_DEFAULT 0x{od.device['node']:02X}u
-#define GARD_OD_RPDOS {nr}u
-#define GARD_OD_TPDOS {nt}u
-#define GARD_OD_PDO_MAX_MAPPED {most}u
-
-/* The handlers of computed objects and commands (firmware/src/device_od.c). */
-typedef enum gard_od_hook {{
-    GARD_OD_HOOK_NONE = 0,
-{hooks}
-}} gard_od_hook_t;
-
-/* Rows of the entries the firmware and pygard name. */
-{rows}
-
-{chr(10).join(extra)}
-
-/* A PDO: the row of its COB-ID and the rows it maps, in frame order. */
-typedef struct gard_od_pdo {{
-    uint8_t cob_row;
-    uint8_t n;
-    uint8_t row[GARD_OD_PDO_MAX_MAPPED];
-}} gard_od_pdo_t;
-
-extern const gard_od_entry_t gard_od_table[GARD_OD_ENTRIES];
-extern const char *const gard_od_strings[];
-extern const gard_od_pdo_t gard_od_rpdo[GARD_OD_RPDOS];
-extern const gard_od_pdo_t gard_od_tpdo[GARD_OD_TPDOS];
-
-#endif /* GARD_DEVICE_OD_TABLE_H */
-"""
+ACCESS_C = {"ro": "GARD_OD_RO", "rw": "GARD_OD_RW", "wo": "GARD_OD_WO"}
 
 
-def c_source(od: OD) -> str:
-    lines = []
-    for e in od.entries:
-        bind, off, csize = _c_bind(e)
-        hook = f"GARD_OD_HOOK_{_macro(e.hook)}" if e.hook else "GARD_OD_HOOK_NONE"
-        lo_ref, lo = _c_limit(e, "low")
-        hi_ref, hi = _c_limit(e, "high")
-        if e.type == "VSTR":
-            val = f"{od.strings.index(e.value)}u"
-        elif e.value is not None:
-            val = _c_raw(e, e.value)
-        elif isinstance(e.default, (int, float)) and not isinstance(e.default, bool) and e.type != "DOMAIN":
-            val = _c_raw(e, e.default)
-        else:
-            val = "0u"
-        lines.append(f"    /* {e.key} {e.name} */\n"
-                     f"    {{0x{e.index:04X}u, {e.sub}u, {TYPES[e.type][3]}, {bind}, {hook},\n"
-                     f"     {_flags(e)},\n"
-                     f"     {off}, {csize}, {lo_ref}, {hi_ref},\n"
-                     f"     {val}, {lo}, {hi}}},")
-    strings = ", ".join(f'"{s}"' for s in od.strings)
-    pdos = {"rpdo": [], "tpdo": []}
-    for p in od.pdos:
-        k = len(pdos[p["kind"]])
-        comm = od.entry(f"{(0x1400 if p['kind'] == 'rpdo' else 0x1800) + k:04X}:1")
-        rows = ", ".join(f"{od.entry(m).row}u" for m in p["map"])
-        pdos[p["kind"]].append(f"    {{{comm.row}u, {len(p['map'])}u, {{{rows}}}}}, /* {', '.join(p['map'])} */")
-    return f"""/* {GENERATED} */
-#include "device_od_table.h"
-
-#include <stddef.h>
-
-#include "gard_fw.h"
-
-/* {{index, sub, type, bind, hook,
- *  flags,
- *  offset, C size, low ref row, high ref row,
- *  value (or default), low, high}} */
-const gard_od_entry_t gard_od_table[GARD_OD_ENTRIES] = {{
-{chr(10).join(lines)}
-}};
-
-const char *const gard_od_strings[] = {{{strings}}};
-
-const gard_od_pdo_t gard_od_rpdo[GARD_OD_RPDOS] = {{
-{chr(10).join(pdos['rpdo'])}
-}};
-
-const gard_od_pdo_t gard_od_tpdo[GARD_OD_TPDOS] = {{
-{chr(10).join(pdos['tpdo'])}
-}};
-"""
+def c_table(od: OD) -> str:
+    """The table device_od.c walks: index, sub, type and access of every entry,
+    in (index, sub) order (its find is a binary search). The values, limits and
+    defaults are the firmware's own (device_od.c); tests/test_conformance.py
+    checks them against the EDS written from the same description."""
+    rows = [f"    {{0x{e.index:04X}u, {e.sub}u, {TYPES[e.type][3]}, {ACCESS_C[e.access]}}}, /* {e.name} */"
+            for e in od.entries]
+    return (f"/* {GENERATED}\n"
+            f" * The same description makes firmware/gard.eds (docs/device-od.md). */\n"
+            "#ifndef GARD_DEVICE_OD_TABLE_H\n#define GARD_DEVICE_OD_TABLE_H\n\n"
+            "static const gard_od_entry_t gard_od_table[] = {\n"
+            + "\n".join(rows) + "\n};\n\n#endif /* GARD_DEVICE_OD_TABLE_H */\n")
 
 
 # -- EDS ----------------------------------------------------------------------------
@@ -650,6 +508,12 @@ STATUS_FLAGS = {{
 
 # -- docs ---------------------------------------------------------------------------
 
+def _doc_number(e: Entry, v) -> str:
+    """A default or a limit as a reader counts it: decimal (the fixed values,
+    COB-IDs and codes, keep the EDS's hexadecimal)."""
+    return _f32_text(v) if e.type == "R32" else str(int(v))
+
+
 def _range_text(e: Entry) -> str:
     def side(v, s):
         if v is None:
@@ -658,7 +522,7 @@ def _range_text(e: Entry) -> str:
             return v.replace(" ", " ")
         if isinstance(v, str):
             return v.split(".")[-1] if v.startswith("cfg.") else v
-        return _eds_value(e, v) if e.type != "R32" else _f32_text(v)
+        return _doc_number(e, v)
     lo, hi = side(e.low, "low"), side(e.high, "high")
     if lo is None and hi is None:
         return ""
@@ -680,7 +544,7 @@ def _meaning(e: Entry, od: OD) -> str:
         parts.append(head)
     if e.default is not None and e.value is None and e.type not in ("DOMAIN",) and e.access != "ro":
         d = e.default
-        parts.append(f"default {_eds_value(e, d)}" + (" (the core's)" if isinstance(e.obj, dict) and False else ""))
+        parts.append(f"default {_doc_number(e, d)}")
     if e.doc:
         parts.append(e.doc)
     return "; ".join(parts)
@@ -777,7 +641,7 @@ def docs(od: OD, text: str) -> str:
 def outputs() -> dict:
     """Every generated file: path -> its text."""
     od = OD(tomllib.loads(SOURCE.read_text()), CFacts())
-    return {OUT_H: c_header(od), OUT_C: c_source(od), OUT_EDS: eds(od), OUT_PY: python(od),
+    return {OUT_H: c_table(od), OUT_EDS: eds(od), OUT_PY: python(od),
             OUT_DOC: docs(od, OUT_DOC.read_text())}
 
 

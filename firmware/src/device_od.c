@@ -285,6 +285,11 @@ gard_status_t gard_fw_link_init(gard_fw_t *fw)
     for (i = 0u; i < GARD_FW_AXES; i++) {
         l->ws_min[i] = fw->cfg.safety.soft_min_mm[i];
         l->ws_max[i] = fw->cfg.safety.soft_max_mm[i];
+        /* the positions boot inside the workspace, so each reads back as a
+         * value its own write would take (the EDS DefaultValue) */
+        l->move[i] = l->ws_min[i];
+        l->vlp[i] = l->ws_min[i];
+        l->game[i] = l->ws_min[i];
     }
     l->move[2] = 20.0f;
     l->up_res = 0.25f;
@@ -1611,7 +1616,7 @@ int32_t gard_fw_background_step(gard_fw_t *fw, uint32_t max_tiles)
 int32_t gard_fw_link_tick(gard_fw_t *fw, uint64_t now_us, gard_hal_can_frame_t *out, uint32_t cap)
 {
     gard_fw_link_t *l;
-    uint32_t n = 0u, fault;
+    uint32_t n = 0u;
     uint32_t latched;
     if (fw == NULL || out == NULL) {
         return GARD_EINVAL;
@@ -1620,33 +1625,39 @@ int32_t gard_fw_link_tick(gard_fw_t *fw, uint64_t now_us, gard_hal_can_frame_t *
     if (n < cap && gard_sdo_server_poll(&l->sdo, now_us, &out[n]) == 1) {
         n++;
     }
-    /* EMCY for every newly latched fault, error reset when cleared */
+    /* EMCY for every newly latched fault, error reset when cleared: work
+     * only when the latched set differs from the one announced (most ticks
+     * skip the fault loop). Not in STOPPED (CiA 301: only NMT and the
+     * heartbeat there): what latches meanwhile stays unannounced and goes
+     * out when the PC leaves STOPPED. */
     latched = fw->safety.latched;
-    if (latched == 0u && l->announced != 0u && n < cap) {
-        memset(&out[n], 0, sizeof(out[n]));
-        out[n].id = GARD_CO_COB_EMCY + l->node;
-        out[n].dlc = 8u;
-        n++;
-        l->announced = 0u;
-    }
-    for (fault = 1u; fault < (uint32_t)GARD_FW_FAULT_COUNT && n < cap; fault++) {
-        uint32_t b = BIT(fault);
-        if ((latched & b) == 0u || (l->announced & b) != 0u) {
-            continue;
+    if (latched != l->announced && l->nmt != GARD_CO_STATE_STOPPED) {
+        if (latched == 0u && n < cap) {
+            memset(&out[n], 0, sizeof(out[n]));
+            out[n].id = GARD_CO_COB_EMCY + l->node;
+            out[n].dlc = 8u;
+            n++;
+            l->announced = 0u;
         }
-        l->announced |= b;
-        memset(&out[n], 0, sizeof(out[n]));
-        out[n].id = GARD_CO_COB_EMCY + l->node;
-        out[n].dlc = 8u;
-        gard_co_put_u16(&out[n].data[0], gard_fw_link_emcy_code(fault));
-        out[n].data[2] = gard_fw_link_error_register(latched);
-        out[n].data[3] = (uint8_t)fault;
-        gard_co_put_u32(&out[n].data[4], latched);
-        n++;
-        memmove(&l->history[1], &l->history[0], sizeof(l->history) - sizeof(l->history[0]));
-        l->history[0] = (uint32_t)gard_fw_link_emcy_code(fault) | (fault << 16);
-        if (l->history_n < GARD_FW_LINK_HISTORY) {
-            l->history_n++;
+        for (uint32_t fault = 1u; fault < (uint32_t)GARD_FW_FAULT_COUNT && n < cap; fault++) {
+            uint32_t b = BIT(fault);
+            if ((latched & b) == 0u || (l->announced & b) != 0u) {
+                continue;
+            }
+            l->announced |= b;
+            memset(&out[n], 0, sizeof(out[n]));
+            out[n].id = GARD_CO_COB_EMCY + l->node;
+            out[n].dlc = 8u;
+            gard_co_put_u16(&out[n].data[0], gard_fw_link_emcy_code(fault));
+            out[n].data[2] = gard_fw_link_error_register(latched);
+            out[n].data[3] = (uint8_t)fault;
+            gard_co_put_u32(&out[n].data[4], latched);
+            n++;
+            memmove(&l->history[1], &l->history[0], sizeof(l->history) - sizeof(l->history[0]));
+            l->history[0] = (uint32_t)gard_fw_link_emcy_code(fault) | (fault << 16);
+            if (l->history_n < GARD_FW_LINK_HISTORY) {
+                l->history_n++;
+            }
         }
     }
     if (l->nmt == GARD_CO_STATE_OPERATIONAL) {

@@ -116,8 +116,11 @@ enum { GARD_IEVC_CENTERLINE_OFF = 0, GARD_IEVC_CENTERLINE_ON = 1, GARD_IEVC_CENT
  * largest): a smaller one inside a band sees the band's edges at angles that
  * swing with the handle's place in its cell, and the direction of travel
  * took those swings (a U-turn on a 1 mm band at 20 mm/s, measured); one that
- * reaches past a band's end cap sees nothing ahead there: a dead end. */
-#define GARD_IEVC_PATH_MIN_CELLS 4u
+ * reaches past a band's end cap sees nothing ahead there: a dead end. 6 cells,
+ * not 4: on 1 mm cells the arcs of two bands crossing at 15-45 degrees stay
+ * merged on a 4-cell circle until the handle is past the crossing (Powered
+ * through random crossings: 77 % went straight on with 4, 87.5 % with 6). */
+#define GARD_IEVC_PATH_MIN_CELLS 6u
 #define GARD_IEVC_PATH_MIN_MM 2.0f
 
 typedef struct {
@@ -210,7 +213,22 @@ typedef struct {
     float ahead[2];     /* unit direction of it: where the band goes on (a path's
                          * direction of travel; through a crossing, straight on) */
     float ahead_mm;     /* the radius of the circle it lies on, mm */
+    uint32_t started;   /* a path's direction was taken (gard_ievc_path_start) */
 } gard_ievc_search_t;
+
+/*
+ * Where a path starts from p_mm when asked to go along dir (unit): the
+ * direction to the permitted point of the smallest path circle (see
+ * GARD_IEVC_PATH_MIN_*) nearest in angle to dir, at any angle — a path
+ * asked to go across its band goes the nearer way along it, without first
+ * finding nothing ahead and reversing. 1 and *out (unit) set; 0 and *out
+ * unchanged when that circle holds no permitted point (the handle is off
+ * the path: recovery first). Walks the circle outward from dir: at most
+ * one lookup per ring point, none after the first permitted one.
+ */
+int gard_ievc_path_start(const gard_ring_cache_t *rings, const gard_map_t *map,
+                         const gard_view_t *view, const float p_mm[2], const float dir[2],
+                         float out[2]);
 
 /* Where a handle just outside, at (fx, fy) in map cells, goes back in: the
  * permitted cell among the 8 neighbours of its cell nearest to the point
