@@ -15,6 +15,7 @@ set(GARD_FW_SOURCES
     src/bus_budget.c
     src/map_codec.c
     src/device_od.c
+    src/store.c
     src/gard_fw.c)
 
 add_library(gard_fw STATIC ${GARD_FW_SOURCES})

@@ -10,15 +10,16 @@
  * for newly latched faults, TPDOs, SDO timeout). SDO requests run the
  * device commands (home, halt, modes, moves, map upload and edits) in the
  * execution context of the tick / poll, so the controller never sees a
- * half-applied change.
+ * half-applied change. What they configure lives in the device's store
+ * (gard_store.h, fw->store); the link keeps only the communication state:
+ * NMT, the SDO server, the PDO timers, EMCY and its history, the heartbeat
+ * consumer of the PC.
  *
- * Memory: in gard_fw_t (about 1.3 KB incl. a 64-point polyline buffer),
- * plus the caller's map upload staging buffer (gard_fw_set_upload_buffer).
+ * Memory: in gard_fw_t; no buffer of its own.
  */
 #ifndef GARD_DEVICE_OD_H
 #define GARD_DEVICE_OD_H
 
-#include "gard/gard_ctrl.h"
 #include "gard_fw_types.h"
 #include "gard_hal.h"
 #include "gard_sdo_server.h"
@@ -31,18 +32,10 @@ extern "C" {
 #define GARD_FW_LINK_TPDOS 5u
 #define GARD_FW_LINK_TPDO_DLC 8u /* every TPDO carries 8 bytes */
 #define GARD_FW_LINK_HISTORY 8u
-#define GARD_FW_LINK_POLY_MAX 64u
 #define GARD_FW_LINK_SDO_TIMEOUT_US 1000000u
 #define GARD_FW_LINK_HEARTBEAT_MS 100u
 #define GARD_FW_LINK_EVENT_MS 10u
 #define GARD_FW_LINK_MAX_EMCY_PER_TICK 4u
-
-/* 0x2320:8 / 0x2310:10, the last map edit / upload commit (docs/device-od.md):
- * 0 done (or none), 1 queued for the main loop, else the SDO abort code the
- * request would have answered (the map then unchanged). */
-#define GARD_FW_EDIT_DONE 0u
-#define GARD_FW_EDIT_PENDING 1u
-#define GARD_FW_COMMIT_PENDING 1u
 
 typedef struct gard_fw_link {
     uint8_t node;
@@ -53,53 +46,7 @@ typedef struct gard_fw_link {
     uint32_t announced;          /* latched faults already sent as EMCY */
     uint32_t history[GARD_FW_LINK_HISTORY];
     uint8_t history_n;
-    /* the controller and its memory (gard_fw_attach_core) */
-    gard_ctrl_t *ctrl;
-    gard_map_t *map;
-    gard_spring_field_t *field;
-    void *scratch;
-    size_t scratch_bytes;
-    size_t map_index_cap, field_index_cap;
-    gard_spring_job_t spring_job; /* staged spring-field work (cfg.spring_staged), main loop only */
-    gard_rect_t spring_pending;   /* edits queued by the tick for the main loop */
-    bool spring_pending_edit;
-    bool spring_pending_rebuild;
-    gard_ctrl_params_t params;   /* the parameters the host sees and sets */
-    /* clinician limits */
-    float max_speed, max_force, ws_min[2], ws_max[2];
-    /* move_to */
-    float move[3];
-    /* map upload */
-    uint8_t *upload;
-    uint32_t upload_cap, upload_len;
-    bool upload_open, upload_committed;
-    uint16_t up_w, up_h;
-    float up_res, up_origin[2];
-    uint32_t up_crc;
-    uint32_t map_crc, map_gen;
-    volatile uint32_t commit_status; /* 0x2310:10: 0, GARD_FW_COMMIT_PENDING or an abort code */
-    volatile bool commit_pending;    /* cfg.spring_staged: queued for the main loop */
-    /* The commit's check that the new map's spring field fits the field's
-     * pool (a commit that cannot build it installs nothing): the new map is
-     * decoded into the field's pool, borrowed, and its field counted tile by
-     * tile into a one-slot trial field (docs/device-od.md, "Map upload"). */
-    gard_map_t trial_map;
-    gard_spring_field_t trial_field;
-    uint16_t trial_tiles;            /* mixed field tiles the new map needs so far */
-    bool trial_running;              /* cfg.spring_staged: counted in the main loop */
-    /* map edit */
-    uint8_t edit_shape, edit_value;
-    /* Shared by the tick (sets pending) and the main loop (clears it after
-     * the status): volatile, so the compiler keeps the order of the stores. */
-    volatile uint32_t edit_status; /* 0x2320:8: 0, GARD_FW_EDIT_PENDING or an abort code */
-    volatile bool edit_pending;    /* cfg.spring_staged: queued, the main loop paints it */
-    float edit_p[4];
-    float poly[2u * GARD_FW_LINK_POLY_MAX];
-    uint32_t poly_bytes;
-    /* RPDO inputs */
-    float vlp[2], game[2];
-    uint32_t rpdo_rejected;
-    int32_t last_cmd;
+    uint32_t rpdo_rejected; /* 0x2402:1: RPDOs refused (short, outside the workspace) */
     uint32_t frames_in, frames_out;
     /* heartbeat consumer of the PC (0x1016:1): bits 16..23 its node id,
      * bits 0..15 the consumer time in ms; node or time 0 = off */

@@ -41,6 +41,7 @@
 #include "gard_homing.h"
 #include "gard_motion.h"
 #include "gard_safety.h"
+#include "gard_store.h"
 
 #ifdef __cplusplus
 extern "C" {
@@ -205,6 +206,8 @@ typedef struct gard_fw {
     gard_status_t last_reset;          /* result of the last reset request */
     uint32_t reset_refused;               /* persisting causes at refusal     */
     gard_fw_platform_t platform;          /* gard_fw_set_platform              */
+    /* what the host configures and the device runs on (gard_store.h) */
+    gard_fw_store_t store;
     /* host link: CANopen node 0x10 (gard_device_od.h) */
     gard_fw_link_t link;
     /* telemetry */
@@ -243,28 +246,8 @@ gard_status_t gard_fw_home(gard_fw_t *fw);
  * trips. EINVAL: NULL / non-finite; ESTATE in other states. */
 gard_status_t gard_fw_jog(gard_fw_t *fw, float vx_mm_s, float vy_mm_s);
 
-/*
- * Attach the c_core mode controller (gard_ctrl.h) as the RUNNING motion
- * source, with mutable access to the memory it runs on: `map` and `field`
- * must be the ones the controller points at (ctrl->map, ctrl->field; field
- * may be NULL), `scratch` is the spring-field build scratch (at least
- * gard_spring_scratch_bytes(field) bytes when a field is given). The host
- * link edits the map and rebuilds / updates the field in place, and a map
- * upload may re-initialise both with new geometry within the index and pool
- * sizes they have now. ctrl NULL detaches (other arguments ignored). All of
- * it is the caller's and must outlive the attachment. The host-visible
- * parameters (0x2100) and clinician limits (0x2200) start from the
- * controller's parameters. EINVAL: NULL fw, map/field not the controller's,
- * scratch too small; ESTATE while the controller is the running source.
- */
-gard_status_t gard_fw_attach_core(gard_fw_t *fw, gard_ctrl_t *ctrl, gard_map_t *map,
-                                     gard_spring_field_t *field, void *scratch,
-                                     size_t scratch_bytes);
-
-/* Staging buffer for map uploads over the host link (object 0x2311); its
- * size bounds an upload (0x05040005 beyond). NULL / 0 turns uploads off.
- * The buffer is the caller's. EINVAL: fw NULL, buf NULL with bytes != 0. */
-gard_status_t gard_fw_set_upload_buffer(gard_fw_t *fw, void *buf, size_t bytes);
+/* The controller, the upload buffer and the main-loop work: gard_store.h
+ * (gard_fw_attach_core, gard_fw_set_upload_buffer, gard_fw_background_step). */
 
 /*
  * Run the attached controller in `mode` (gard_mode_t), entered at the
@@ -283,19 +266,6 @@ gard_status_t gard_fw_run_mode(gard_fw_t *fw, uint32_t mode);
  * soft limits; ESTATE as gard_fw_run_mode.
  */
 gard_status_t gard_fw_move_to(gard_fw_t *fw, float x_mm, float y_mm, float speed_mm_s);
-
-/*
- * Main-loop work, with interrupts enabled (the tick may preempt it): the
- * spring-field tiles a map edit or commit left to recompute (cfg.spring_staged),
- * at most max_tiles per call (~0.7 M instructions each on a Cortex-M4F with
- * 1 mm field cells and a 12 mm zone, so never inside a 1 ms tick). Returns
- * the tiles left (0 = nothing to do) or a negative error. The tick only
- * queues work (map edits, commits); this context owns the job and writes
- * the field's tiles. A tick that preempts a tile write reads old or new
- * values of that tile, both valid extensions; index entries are single
- * 16-bit stores. Not reentrant; call from one context only.
- */
-int32_t gard_fw_background_step(gard_fw_t *fw, uint32_t max_tiles);
 
 /* Normal stop, accepted in every state so that the device can always be
  * halted: RUNNING -> READY (targets ramp to 0); HOMING: the homing run is

@@ -6,7 +6,6 @@
 #include "gard_bus_budget.h"
 #include "gard_canopen.h"
 #include "gard_fw.h"
-#include "gard_map_codec.h"
 
 enum { GARD_OD_U8 = 1, GARD_OD_U16, GARD_OD_U32, GARD_OD_I32, GARD_OD_R32, GARD_OD_VSTR,
        GARD_OD_DOMAIN };
@@ -65,26 +64,6 @@ static gard_fw_t *fw_of(void *ctx)
     return (gard_fw_t *)ctx;
 }
 
-static float minf(float a, float b)
-{
-    return a < b ? a : b;
-}
-
-static float maxf(float a, float b)
-{
-    return a > b ? a : b;
-}
-
-static float dev_speed(const gard_fw_t *fw)
-{
-    return minf(fw->cfg.safety.speed_limit_mm_s[0], fw->cfg.safety.speed_limit_mm_s[1]);
-}
-
-static float dev_force(const gard_fw_t *fw)
-{
-    return minf(fw->cfg.safety.force_limit_n[0], fw->cfg.safety.force_limit_n[1]);
-}
-
 static const gard_od_entry_t *find(uint16_t index, uint8_t sub, uint32_t *code)
 {
     size_t i;
@@ -118,11 +97,6 @@ static uint32_t type_size(uint8_t t)
     }
 }
 
-static bool configuration_state(const gard_fw_t *fw)
-{
-    return fw->state != GARD_FW_STATE_RUNNING;
-}
-
 static uint32_t highest_sub(uint16_t index)
 {
     size_t i;
@@ -145,7 +119,7 @@ static uint8_t status_flags(const gard_fw_t *fw)
     f = (uint8_t)(f | (((core & ((uint32_t)GARD_FLAG_BLOCKED | (uint32_t)GARD_FLAG_OUTSIDE)) != 0u)
                            ? 8u
                            : 0u));
-    f = (uint8_t)(f | ((fw->link.upload_len != 0u && !fw->link.upload_committed) ? 16u : 0u));
+    f = (uint8_t)(f | ((fw->store.upload.len_bytes != 0u && !fw->store.upload.committed) ? 16u : 0u));
     f = (uint8_t)(f | (fw->link.host_missing ? 32u : 0u));
     return f;
 }
@@ -153,8 +127,8 @@ static uint8_t status_flags(const gard_fw_t *fw)
 static uint8_t current_mode(const gard_fw_t *fw)
 {
     if (fw->state == GARD_FW_STATE_RUNNING && fw->motion.source == GARD_FW_MOTION_CORE &&
-        fw->link.ctrl != NULL) {
-        return (uint8_t)fw->link.ctrl->mode;
+        fw->store.ctrl != NULL) {
+        return (uint8_t)fw->store.ctrl->mode;
     }
     return 0u;
 }
@@ -266,7 +240,6 @@ gard_status_t gard_fw_link_init(gard_fw_t *fw)
 {
     gard_fw_link_t *l;
     gard_sdo_od_t od = k_od_cb;
-    uint8_t i;
     if (fw == NULL) {
         return GARD_EINVAL;
     }
@@ -279,79 +252,6 @@ gard_status_t gard_fw_link_init(gard_fw_t *fw)
     if (gard_sdo_server_init(&l->sdo, l->node, GARD_FW_LINK_SDO_TIMEOUT_US, &od) != GARD_OK) {
         return GARD_EINVAL;
     }
-    gard_ctrl_default_params(&l->params);
-    l->max_speed = dev_speed(fw);
-    l->max_force = dev_force(fw);
-    for (i = 0u; i < GARD_FW_AXES; i++) {
-        l->ws_min[i] = fw->cfg.safety.soft_min_mm[i];
-        l->ws_max[i] = fw->cfg.safety.soft_max_mm[i];
-        /* the positions boot inside the workspace, so each reads back as a
-         * value its own write would take (the EDS DefaultValue) */
-        l->move[i] = l->ws_min[i];
-        l->vlp[i] = l->ws_min[i];
-        l->game[i] = l->ws_min[i];
-    }
-    l->move[2] = 20.0f;
-    l->up_res = 0.25f;
-    l->edit_shape = 1u;
-    l->edit_value = 1u;
-    return GARD_OK;
-}
-
-gard_status_t gard_fw_attach_core(gard_fw_t *fw, gard_ctrl_t *ctrl, gard_map_t *map,
-                                     gard_spring_field_t *field, void *scratch,
-                                     size_t scratch_bytes)
-{
-    gard_fw_link_t *l;
-    gard_status_t st;
-    if (fw == NULL || fw->hal == NULL || (scratch == NULL && scratch_bytes != 0u)) {
-        return GARD_EINVAL;
-    }
-    if (ctrl != NULL && (map == NULL || ctrl->map != map || ctrl->field != field ||
-                         (field != NULL && scratch_bytes < gard_spring_scratch_bytes(field)))) {
-        return GARD_EINVAL;
-    }
-    if (fw->state == GARD_FW_STATE_RUNNING && fw->motion.source == GARD_FW_MOTION_CORE) {
-        return GARD_ESTATE;
-    }
-    st = gard_fw_motion_attach(&fw->motion, ctrl);
-    if (st != GARD_OK) {
-        return st;
-    }
-    l = &fw->link;
-    l->ctrl = ctrl;
-    l->map = (ctrl != NULL) ? map : NULL;
-    l->field = (ctrl != NULL) ? field : NULL;
-    l->scratch = (ctrl != NULL) ? scratch : NULL;
-    l->scratch_bytes = (ctrl != NULL) ? scratch_bytes : 0u;
-    l->map_index_cap = (l->map != NULL) ? (size_t)map->grid.tiles_x * map->grid.tiles_y : 0u;
-    l->field_index_cap =
-        (l->field != NULL) ? (size_t)field->grid.tiles_x * field->grid.tiles_y : 0u;
-    if (ctrl != NULL) {
-        l->params = ctrl->params;
-        l->max_speed = minf(ctrl->params.v_max_mm_s, dev_speed(fw));
-        for (uint8_t i = 0u; i < GARD_FW_AXES; i++) {
-            l->ws_min[i] = maxf(ctrl->params.workspace_min_mm[i], fw->cfg.safety.soft_min_mm[i]);
-            l->ws_max[i] = minf(ctrl->params.workspace_max_mm[i], fw->cfg.safety.soft_max_mm[i]);
-        }
-        l->up_w = map->grid.width;
-        l->up_h = map->grid.height;
-        l->up_res = map->res_mm;
-        l->up_origin[0] = map->origin_mm[0];
-        l->up_origin[1] = map->origin_mm[1];
-    }
-    return GARD_OK;
-}
-
-gard_status_t gard_fw_set_upload_buffer(gard_fw_t *fw, void *buf, size_t bytes)
-{
-    if (fw == NULL || (buf == NULL && bytes != 0u) || bytes > (size_t)UINT32_MAX) {
-        return GARD_EINVAL;
-    }
-    fw->link.upload = (uint8_t *)buf;
-    fw->link.upload_cap = (buf == NULL) ? 0u : (uint32_t)bytes;
-    fw->link.upload_len = 0u;
-    fw->link.upload_open = false;
     return GARD_OK;
 }
 
@@ -393,7 +293,7 @@ static float get_f(const uint8_t *b)
 
 static float param_value(const gard_fw_t *fw, uint8_t sub)
 {
-    const gard_ctrl_params_t *p = &fw->link.params;
+    const gard_ctrl_params_t *p = &fw->store.params;
     switch (sub) {
     case 1u: return p->path_speed_mm_s;
     case 2u: return p->path_dir[0];
@@ -407,7 +307,7 @@ static float param_value(const gard_fw_t *fw, uint8_t sub)
     case 11u: return p->guide_k_n_per_mm;
     case 12u: return p->guide_c_n_s_per_mm;
     case 13u: return p->guide_lead_mm;
-    case 14u: return fw->link.field != NULL ? fw->link.field->zone_mm : 0.0f;
+    case 14u: return fw->store.field != NULL ? fw->store.field->zone_mm : 0.0f;
     case 16u: return p->ievc.recovery_speed_mm_s;
     default: return 0.0f;
     }
@@ -417,6 +317,7 @@ static float param_value(const gard_fw_t *fw, uint8_t sub)
 static uint32_t read_value(const gard_fw_t *fw, uint16_t index, uint8_t sub, uint8_t *v)
 {
     const gard_fw_link_t *l = &fw->link;
+    const gard_fw_store_t *s = &fw->store;
     memset(v, 0, 4u);
     switch (index) {
     case 0x1000u: return A_OK;
@@ -476,7 +377,7 @@ static uint32_t read_value(const gard_fw_t *fw, uint16_t index, uint8_t sub, uin
         case 4u: v[0] = current_mode(fw); break;
         case 5u: v[0] = gard_fw_homed(fw) ? 1u : 0u; break;
         case 6u: gard_co_put_u32(v, fw->motion_flags); break;
-        case 7u: gard_co_put_u32(v, (uint32_t)l->last_cmd); break;
+        case 7u: gard_co_put_u32(v, (uint32_t)s->last_cmd); break;
         default: v[0] = (uint8_t)highest_sub(index); break;
         }
         return A_OK;
@@ -499,22 +400,22 @@ static uint32_t read_value(const gard_fw_t *fw, uint16_t index, uint8_t sub, uin
         return A_OK;
     case 0x2011u: v[0] = current_mode(fw); return A_OK;
     case 0x2012u:
-        if (sub == 0u) { v[0] = 4u; } else { put_f(v, l->move[sub - 1u]); }
+        if (sub == 0u) { v[0] = 4u; } else { put_f(v, (sub == 3u ? s->move_speed_mm_s : s->move_mm[sub - 1u])); }
         return A_OK;
     case 0x2100u:
         if (sub == 0u) { v[0] = (uint8_t)highest_sub(index); }
-        else if (sub == 4u) { v[0] = (uint8_t)(l->params.path_centerline != 0u ? 1u : 0u); }
-        else if (sub == 15u) { v[0] = (uint8_t)(l->field != NULL ? l->field->method : 0u); }
+        else if (sub == 4u) { v[0] = (uint8_t)(s->params.path_centerline != 0u ? 1u : 0u); }
+        else if (sub == 15u) { v[0] = (uint8_t)(s->field != NULL ? s->field->method : 0u); }
         else { put_f(v, param_value(fw, sub)); }
         return A_OK;
     case 0x2200u:
     case 0x2201u: {
         float lim[6];
         if (index == 0x2200u) {
-            lim[0] = l->max_speed; lim[1] = l->max_force;
-            lim[2] = l->ws_min[0]; lim[3] = l->ws_min[1]; lim[4] = l->ws_max[0]; lim[5] = l->ws_max[1];
+            lim[0] = s->limits.max_speed_mm_s; lim[1] = s->limits.max_force_n;
+            lim[2] = s->limits.ws_min_mm[0]; lim[3] = s->limits.ws_min_mm[1]; lim[4] = s->limits.ws_max_mm[0]; lim[5] = s->limits.ws_max_mm[1];
         } else {
-            lim[0] = dev_speed(fw); lim[1] = dev_force(fw);
+            lim[0] = gard_fw_device_speed_mm_s(fw); lim[1] = gard_fw_device_force_n(fw);
             lim[2] = fw->cfg.safety.soft_min_mm[0]; lim[3] = fw->cfg.safety.soft_min_mm[1];
             lim[4] = fw->cfg.safety.soft_max_mm[0]; lim[5] = fw->cfg.safety.soft_max_mm[1];
         }
@@ -522,17 +423,17 @@ static uint32_t read_value(const gard_fw_t *fw, uint16_t index, uint8_t sub, uin
         return A_OK;
     }
     case 0x2300u: {
-        const gard_map_t *m = l->map;
+        const gard_map_t *m = s->map;
         if (sub == 0u) { v[0] = 9u; return A_OK; }
-        if (m == NULL) { return (sub == 6u || sub == 7u) ? (gard_co_put_u32(v, sub == 6u ? l->map_crc : l->map_gen), A_OK) : A_OK; }
+        if (m == NULL) { return (sub == 6u || sub == 7u) ? (gard_co_put_u32(v, sub == 6u ? s->map_crc : s->map_gen), A_OK) : A_OK; }
         switch (sub) {
         case 1u: gard_co_put_u16(v, m->grid.width); break;
         case 2u: gard_co_put_u16(v, m->grid.height); break;
         case 3u: put_f(v, m->res_mm); break;
         case 4u: put_f(v, m->origin_mm[0]); break;
         case 5u: put_f(v, m->origin_mm[1]); break;
-        case 6u: gard_co_put_u32(v, l->map_crc); break;
-        case 7u: gard_co_put_u32(v, l->map_gen); break;
+        case 6u: gard_co_put_u32(v, s->map_crc); break;
+        case 7u: gard_co_put_u32(v, s->map_gen); break;
         case 8u: gard_co_put_u16(v, m->grid.used); break;
         default: gard_co_put_u16(v, m->grid.slots); break;
         }
@@ -541,27 +442,27 @@ static uint32_t read_value(const gard_fw_t *fw, uint16_t index, uint8_t sub, uin
     case 0x2310u:
         switch (sub) {
         case 0u: v[0] = 10u; break;
-        case 1u: gard_co_put_u16(v, l->up_w); break;
-        case 2u: gard_co_put_u16(v, l->up_h); break;
-        case 3u: put_f(v, l->up_res); break;
-        case 4u: put_f(v, l->up_origin[0]); break;
-        case 5u: put_f(v, l->up_origin[1]); break;
-        case 6u: gard_co_put_u32(v, l->up_crc); break;
-        case 8u: gard_co_put_u32(v, l->upload_len); break;
-        case 10u: gard_co_put_u32(v, l->commit_status); break;
-        default: gard_co_put_u32(v, l->upload_cap); break;
+        case 1u: gard_co_put_u16(v, s->upload.width_cells); break;
+        case 2u: gard_co_put_u16(v, s->upload.height_cells); break;
+        case 3u: put_f(v, s->upload.res_mm); break;
+        case 4u: put_f(v, s->upload.origin_mm[0]); break;
+        case 5u: put_f(v, s->upload.origin_mm[1]); break;
+        case 6u: gard_co_put_u32(v, s->upload.crc); break;
+        case 8u: gard_co_put_u32(v, s->upload.len_bytes); break;
+        case 10u: gard_co_put_u32(v, s->upload.commit_status); break;
+        default: gard_co_put_u32(v, s->upload.cap_bytes); break;
         }
         return A_OK;
     case 0x2320u:
         if (sub == 0u) { v[0] = 8u; }
-        else if (sub == 1u) { v[0] = l->edit_shape; }
-        else if (sub == 2u) { v[0] = l->edit_value; }
-        else if (sub == 8u) { gard_co_put_u32(v, l->edit_status); }
-        else { put_f(v, l->edit_p[sub - 3u]); }
+        else if (sub == 1u) { v[0] = s->edit.shape; }
+        else if (sub == 2u) { v[0] = s->edit.value; }
+        else if (sub == 8u) { gard_co_put_u32(v, s->edit.status); }
+        else { put_f(v, s->edit.p_mm[sub - 3u]); }
         return A_OK;
     case 0x2400u:
     case 0x2401u:
-        if (sub == 0u) { v[0] = 2u; } else { put_f(v, (index == 0x2400u ? l->vlp : l->game)[sub - 1u]); }
+        if (sub == 0u) { v[0] = 2u; } else { put_f(v, (index == 0x2400u ? s->vlp_mm : s->game_mm)[sub - 1u]); }
         return A_OK;
     case 0x2402u:
         if (sub == 0u) { v[0] = 1u; } else { gard_co_put_u32(v, l->rpdo_rejected); }
@@ -604,11 +505,11 @@ uint32_t gard_fw_od_read(void *ctx, uint16_t index, uint8_t sub, uint32_t offset
         src = (const uint8_t *)(index == 0x1008u ? k_name : (index == 0x1009u ? k_hw : k_sw));
         n = (uint32_t)strlen((const char *)src);
     } else if (index == 0x2311u) {
-        src = fw->link.upload;
-        n = fw->link.upload_len;
+        src = fw->store.upload.buf;
+        n = fw->store.upload.len_bytes;
     } else if (index == 0x2321u) {
-        src = (const uint8_t *)fw->link.poly;
-        n = fw->link.poly_bytes;
+        src = (const uint8_t *)fw->store.edit.poly_mm;
+        n = fw->store.edit.poly_bytes;
     } else {
         code = read_value(fw, index, sub, v);
         if (code != A_OK) {
@@ -630,22 +531,6 @@ uint32_t gard_fw_od_read(void *ctx, uint16_t index, uint8_t sub, uint32_t offset
 
 /* ---- write ---------------------------------------------------------------- */
 
-/* Range check of a float: VALUE (non-finite), TOO_LOW, TOO_HIGH. lo_open:
- * the low bound itself is not allowed. */
-static uint32_t check_f(float f, float lo, bool lo_open, float hi)
-{
-    if (!gard_finite(f)) {
-        return GARD_SDO_ABORT_VALUE;
-    }
-    if (f < lo || (lo_open && f <= lo)) {
-        return GARD_SDO_ABORT_TOO_LOW;
-    }
-    if (f > hi) {
-        return GARD_SDO_ABORT_TOO_HIGH;
-    }
-    return A_OK;
-}
-
 static uint32_t status_abort(gard_status_t st)
 {
     switch (st) {
@@ -656,58 +541,17 @@ static uint32_t status_abort(gard_status_t st)
     }
 }
 
-static uint32_t apply_params(gard_fw_t *fw, const gard_ctrl_params_t *p)
-{
-    if (gard_ctrl_params_check(p) != GARD_OK) {
-        return GARD_SDO_ABORT_VALUE;
-    }
-    if (fw->link.ctrl != NULL && gard_ctrl_set_params(fw->link.ctrl, p) != GARD_OK) {
-        return GARD_SDO_ABORT_VALUE;
-    }
-    fw->link.params = *p;
-    return A_OK;
-}
-
-static uint32_t rebuild_field(gard_fw_t *fw, float zone_mm, uint32_t method)
-{
-    gard_fw_link_t *l = &fw->link;
-    gard_spring_field_t *f = l->field;
-    float fres;
-    if (f == NULL || l->map == NULL) {
-        return GARD_SDO_ABORT_STATE;
-    }
-    fres = l->map->res_mm * (float)(1u << f->shift);
-    if (zone_mm / fres > 250.0f) {
-        return GARD_SDO_ABORT_TOO_HIGH;
-    }
-    if (gard_spring_init(f, l->map, f->shift, zone_mm, method, f->grid.index, l->field_index_cap,
-                         f->grid.pool, (size_t)f->grid.slots * f->grid.tile_bytes) != GARD_OK) {
-        return GARD_SDO_ABORT_VALUE;
-    }
-    if (fw->cfg.spring_staged != 0u) {
-        /* queued for the main loop (gard_fw_background_step); AAN_SOFT waits
-         * for the valid field */
-        f->valid = 0;
-        l->spring_pending_rebuild = true;
-        return A_OK;
-    }
-    if (gard_spring_build(f, l->map, l->scratch, l->scratch_bytes) != GARD_OK) {
-        return GARD_SDO_ABORT_NO_MEMORY;
-    }
-    return A_OK;
-}
-
 static uint32_t write_param(gard_fw_t *fw, uint8_t sub, const uint8_t *d)
 {
-    gard_fw_link_t *l = &fw->link;
-    gard_ctrl_params_t p = l->params;
+    gard_fw_store_t *s = &fw->store;
+    gard_ctrl_params_t p = s->params;
     float f = get_f(d);
     uint32_t c = A_OK;
     switch (sub) {
-    case 1u: c = check_f(f, 0.0f, false, l->max_speed); p.path_speed_mm_s = f; break;
+    case 1u: c = gard_fw_check_f(f, 0.0f, false, s->limits.max_speed_mm_s); p.path_speed_mm_s = f; break;
     case 2u:
     case 3u:
-        c = check_f(f, -1000.0f, false, 1000.0f);
+        c = gard_fw_check_f(f, -1000.0f, false, 1000.0f);
         p.path_dir[sub - 2u] = f;
         if (c == A_OK && p.path_dir[0] == 0.0f && p.path_dir[1] == 0.0f) {
             c = GARD_SDO_ABORT_VALUE;
@@ -717,24 +561,24 @@ static uint32_t write_param(gard_fw_t *fw, uint8_t sub, const uint8_t *d)
         if (d[0] > 1u) { c = GARD_SDO_ABORT_TOO_HIGH; }
         p.path_centerline = d[0];
         break;
-    case 5u: c = check_f(f, 0.01f, true, 1000.0f); p.admittance.mass_kg = f; break;
-    case 6u: c = check_f(f, 0.0f, false, 1.0e5f); p.admittance.damping_n_s_per_m = f; break;
-    case 7u: c = check_f(f, 0.0f, false, 10.0f); p.admittance.friction_mu = f; break;
-    case 8u: c = check_f(f, 0.0f, false, 100.0f); p.impedance.k_n_per_mm = f; break;
-    case 9u: c = check_f(f, 0.0f, false, 10.0f); p.impedance.c_n_s_per_mm = f; break;
-    case 10u: c = check_f(f, 0.0f, true, 1.0f); p.ievc.lookahead_s = f; break;
-    case 11u: c = check_f(f, 0.0f, false, 100.0f); p.guide_k_n_per_mm = f; break;
-    case 12u: c = check_f(f, 0.0f, false, 10.0f); p.guide_c_n_s_per_mm = f; break;
-    case 13u: c = check_f(f, 0.0f, true, 1000.0f); p.guide_lead_mm = f; break;
+    case 5u: c = gard_fw_check_f(f, 0.01f, true, 1000.0f); p.admittance.mass_kg = f; break;
+    case 6u: c = gard_fw_check_f(f, 0.0f, false, 1.0e5f); p.admittance.damping_n_s_per_m = f; break;
+    case 7u: c = gard_fw_check_f(f, 0.0f, false, 10.0f); p.admittance.friction_mu = f; break;
+    case 8u: c = gard_fw_check_f(f, 0.0f, false, 100.0f); p.impedance.k_n_per_mm = f; break;
+    case 9u: c = gard_fw_check_f(f, 0.0f, false, 10.0f); p.impedance.c_n_s_per_mm = f; break;
+    case 10u: c = gard_fw_check_f(f, 0.0f, true, 1.0f); p.ievc.lookahead_s = f; break;
+    case 11u: c = gard_fw_check_f(f, 0.0f, false, 100.0f); p.guide_k_n_per_mm = f; break;
+    case 12u: c = gard_fw_check_f(f, 0.0f, false, 10.0f); p.guide_c_n_s_per_mm = f; break;
+    case 13u: c = gard_fw_check_f(f, 0.0f, true, 1000.0f); p.guide_lead_mm = f; break;
     case 14u:
     case 15u: {
-        float zone = (l->field != NULL) ? l->field->zone_mm : 0.0f;
-        uint32_t method = (l->field != NULL) ? l->field->method : 0u;
-        if (!configuration_state(fw) || l->commit_pending) {
+        float zone = (s->field != NULL) ? s->field->zone_mm : 0.0f;
+        uint32_t method = (s->field != NULL) ? s->field->method : 0u;
+        if (!gard_fw_configuration_state(fw) || s->upload.commit_pending) {
             return GARD_SDO_ABORT_STATE; /* a queued commit re-initialises the map first */
         }
         if (sub == 14u) {
-            c = check_f(f, 0.0f, true, 500.0f);
+            c = gard_fw_check_f(f, 0.0f, true, 500.0f);
             zone = f;
         } else {
             c = (d[0] > 1u) ? GARD_SDO_ABORT_TOO_HIGH : A_OK;
@@ -743,77 +587,15 @@ static uint32_t write_param(gard_fw_t *fw, uint8_t sub, const uint8_t *d)
         if (c != A_OK) {
             return c;
         }
-        return rebuild_field(fw, zone, method);
+        return gard_fw_store_set_zone(fw, zone, method);
     }
-    case 16u: c = check_f(f, 0.0f, false, l->max_speed); p.ievc.recovery_speed_mm_s = f; break;
+    case 16u: c = gard_fw_check_f(f, 0.0f, false, s->limits.max_speed_mm_s); p.ievc.recovery_speed_mm_s = f; break;
     default: return GARD_SDO_ABORT_NO_SUB;
     }
     if (c != A_OK) {
         return c;
     }
-    return apply_params(fw, &p);
-}
-
-static uint32_t write_limit(gard_fw_t *fw, uint8_t sub, float f)
-{
-    gard_fw_link_t *l = &fw->link;
-    gard_ctrl_params_t p = l->params;
-    uint32_t c;
-    uint32_t ax = (sub - 3u) & 1u;
-    if (!configuration_state(fw)) {
-        return GARD_SDO_ABORT_STATE;
-    }
-    switch (sub) {
-    case 1u:
-        c = check_f(f, 0.0f, true, dev_speed(fw));
-        if (c != A_OK) {
-            return c;
-        }
-        p.v_max_mm_s = f;
-        p.path_speed_mm_s = minf(p.path_speed_mm_s, f);
-        p.ievc.recovery_speed_mm_s = minf(p.ievc.recovery_speed_mm_s, f);
-        c = apply_params(fw, &p);
-        if (c == A_OK) {
-            l->max_speed = f;
-            l->move[2] = minf(l->move[2], f);
-        }
-        return c;
-    case 2u:
-        c = check_f(f, 0.0f, true, dev_force(fw));
-        if (c == A_OK) {
-            l->max_force = f;
-            fw->safety.cfg.force_limit_n[0] = f;
-            fw->safety.cfg.force_limit_n[1] = f;
-        }
-        return c;
-    case 3u:
-    case 4u:
-        c = check_f(f, fw->cfg.safety.soft_min_mm[ax], false, l->ws_max[ax] - 10.0f);
-        if (c != A_OK) {
-            return c;
-        }
-        p.workspace_min_mm[ax] = f;
-        c = apply_params(fw, &p);
-        if (c == A_OK) {
-            l->ws_min[ax] = f;
-        }
-        return c;
-    case 5u:
-    case 6u:
-        ax = (sub - 5u) & 1u;
-        c = check_f(f, l->ws_min[ax] + 10.0f, false, fw->cfg.safety.soft_max_mm[ax]);
-        if (c != A_OK) {
-            return c;
-        }
-        p.workspace_max_mm[ax] = f;
-        c = apply_params(fw, &p);
-        if (c == A_OK) {
-            l->ws_max[ax] = f;
-        }
-        return c;
-    default:
-        return GARD_SDO_ABORT_NO_SUB;
-    }
+    return gard_fw_store_set_params(fw, &p);
 }
 
 static uint32_t command(gard_fw_t *fw, uint8_t cmd)
@@ -827,7 +609,7 @@ static uint32_t command(gard_fw_t *fw, uint8_t cmd)
     case 5u: st = gard_fw_estop(fw); break;
     default: return (cmd == 0u) ? GARD_SDO_ABORT_TOO_LOW : GARD_SDO_ABORT_TOO_HIGH;
     }
-    fw->link.last_cmd = (int32_t)st;
+    fw->store.last_cmd = (int32_t)st;
     return status_abort(st);
 }
 
@@ -839,413 +621,31 @@ static uint32_t mode_select(gard_fw_t *fw, uint8_t mode)
     }
     if (mode == 0u) {
         st = gard_fw_halt(fw);
-    } else if (fw->link.ctrl == NULL) {
+    } else if (fw->store.ctrl == NULL) {
         st = GARD_ESTATE;
     } else {
         st = gard_fw_run_mode(fw, mode);
     }
-    fw->link.last_cmd = (int32_t)st;
+    fw->store.last_cmd = (int32_t)st;
     return (st == GARD_ERANGE) ? GARD_SDO_ABORT_VALUE : status_abort(st);
 }
 
-static uint32_t check_xy(const gard_fw_link_t *l, uint32_t ax, float v)
+static uint32_t check_xy(const gard_fw_store_t *s, uint32_t ax, float v)
 {
-    return check_f(v, l->ws_min[ax], false, l->ws_max[ax]);
+    return gard_fw_check_f(v, s->limits.ws_min_mm[ax], false, s->limits.ws_max_mm[ax]);
 }
 
 static uint32_t move_go(gard_fw_t *fw)
 {
-    gard_fw_link_t *l = &fw->link;
+    gard_fw_store_t *s = &fw->store;
     gard_status_t st;
-    if (check_xy(l, 0u, l->move[0]) != A_OK || check_xy(l, 1u, l->move[1]) != A_OK ||
-        check_f(l->move[2], 0.0f, true, l->max_speed) != A_OK) {
+    if (check_xy(s, 0u, s->move_mm[0]) != A_OK || check_xy(s, 1u, s->move_mm[1]) != A_OK ||
+        gard_fw_check_f(s->move_speed_mm_s, 0.0f, true, s->limits.max_speed_mm_s) != A_OK) {
         return GARD_SDO_ABORT_VALUE; /* the limits changed since the values were set */
     }
-    st = gard_fw_move_to(fw, l->move[0], l->move[1], l->move[2]);
-    l->last_cmd = (int32_t)st;
+    st = gard_fw_move_to(fw, s->move_mm[0], s->move_mm[1], s->move_speed_mm_s);
+    s->last_cmd = (int32_t)st;
     return (st == GARD_ERANGE) ? GARD_SDO_ABORT_VALUE : status_abort(st);
-}
-
-/* The upload's geometry against the buffers: cheap, so a staged commit is
- * refused at once when it could never fit. */
-static bool upload_crc_ok(const gard_fw_link_t *l)
-{
-    return gard_crc32(0u, l->upload, l->upload_len) == l->up_crc;
-}
-
-/* with_crc: the CRC too (0.3 M instructions on the M4F for the circle, so a
- * staged commit leaves it to the main loop). */
-static uint32_t map_commit_check(const gard_fw_t *fw, bool with_crc)
-{
-    const gard_fw_link_t *l = &fw->link;
-    const gard_spring_field_t *f = l->field;
-    if (!configuration_state(fw) || l->map == NULL) {
-        return GARD_SDO_ABORT_STATE;
-    }
-    if (l->upload_len == 0u || l->upload_open || (with_crc && !upload_crc_ok(l))) {
-        return GARD_SDO_ABORT_CRC;
-    }
-    if (l->up_w == 0u || l->up_h == 0u || l->up_w > GARD_GRID_MAX_SIDE ||
-        l->up_h > GARD_GRID_MAX_SIDE || check_f(l->up_res, 0.0f, true, 100.0f) != A_OK ||
-        !gard_finite(l->up_origin[0]) || !gard_finite(l->up_origin[1])) {
-        return GARD_SDO_ABORT_VALUE;
-    }
-    if (gard_grid_index_len(l->up_w, l->up_h) > l->map_index_cap) {
-        return GARD_SDO_ABORT_NO_MEMORY;
-    }
-    if (f != NULL) {
-        uint32_t fw_w = gard_spring_field_side(l->up_w, f->shift);
-        uint32_t fw_h = gard_spring_field_side(l->up_h, f->shift);
-        float fres = l->up_res * (float)(1u << f->shift);
-        if (gard_grid_index_len(fw_w, fw_h) > l->field_index_cap) {
-            return GARD_SDO_ABORT_NO_MEMORY;
-        }
-        if (f->zone_mm / fres > 250.0f) {
-            return GARD_SDO_ABORT_VALUE;
-        }
-    }
-    return A_OK;
-}
-
-/* The stream's mixed map tiles (exact, a counting pass): 0 or the abort code. */
-static uint32_t map_commit_stream(const gard_fw_link_t *l, uint32_t *mixed)
-{
-    const gard_status_t st = gard_map_codec_check(l->upload, l->upload_len, l->up_w, l->up_h,
-                                                     mixed);
-    if (st == GARD_ENOMEM) {
-        return GARD_SDO_ABORT_NO_MEMORY;
-    }
-    if (st != GARD_OK) {
-        return GARD_SDO_ABORT_STORE;
-    }
-    return *mixed > l->map->grid.slots ? GARD_SDO_ABORT_NO_MEMORY : A_OK;
-}
-
-static size_t align8(size_t n)
-{
-    return (n + 7u) & ~(size_t)7u;
-}
-
-/* true when the field's pool holds every tile of the new map's field: it
- * cannot run out, no trial needed (the host's default pools). */
-static bool field_fits_anyway(const gard_fw_link_t *l)
-{
-    const gard_spring_field_t *f = l->field;
-    return f == NULL ||
-           (size_t)f->grid.slots >= gard_grid_index_len(gard_spring_field_side(l->up_w, f->shift),
-                                                        gard_spring_field_side(l->up_h, f->shift));
-}
-
-/* Start the trial of a commit: the new map (`mixed` tiles) decoded into the
- * field's pool, a one-slot trial field over it, its rebuild job. The live
- * field is lost from here on (invalid until rebuilt: from the new map after
- * a good trial, from the old one after a failed one); the live map is not
- * touched. 0 or NO_MEMORY (the pool is too small to hold the trial). */
-static uint32_t trial_begin(gard_fw_t *fw, uint32_t mixed)
-{
-    gard_fw_link_t *l = &fw->link;
-    gard_spring_field_t *f = l->field;
-    uint8_t *mem = f->grid.pool;
-    const size_t mem_bytes = (size_t)f->grid.slots * f->grid.tile_bytes;
-    const size_t map_idx = gard_grid_index_len(l->up_w, l->up_h);
-    const size_t fld_idx = gard_grid_index_len(gard_spring_field_side(l->up_w, f->shift),
-                                               gard_spring_field_side(l->up_h, f->shift));
-    const size_t map_pool = (size_t)mixed * gard_grid_tile_bytes(1u);
-    const size_t o_pool = align8(map_idx * 2u);
-    const size_t o_fidx = align8(o_pool + map_pool);
-    const size_t o_fpool = align8(o_fidx + fld_idx * 2u);
-    const size_t tile8 = gard_grid_tile_bytes(8u);
-    f->valid = 0;
-    l->spring_job.active = 0;
-    l->spring_pending_edit = false;
-    l->spring_pending_rebuild = false;
-    if (mem == NULL || o_fpool + tile8 > mem_bytes) {
-        return GARD_SDO_ABORT_NO_MEMORY;
-    }
-    if (gard_map_init(&l->trial_map, l->up_w, l->up_h, l->up_res, l->up_origin[0],
-                      l->up_origin[1], (uint16_t *)(void *)mem, map_idx, mem + o_pool,
-                      map_pool) != GARD_OK ||
-        gard_map_codec_apply(&l->trial_map, l->upload, l->upload_len) != GARD_OK ||
-        gard_spring_init(&l->trial_field, &l->trial_map, f->shift, f->zone_mm, f->method,
-                         (uint16_t *)(void *)(mem + o_fidx), fld_idx, mem + o_fpool,
-                         tile8) != GARD_OK ||
-        gard_spring_job_rebuild(&l->spring_job, &l->trial_field) != GARD_OK) {
-        return GARD_SDO_ABORT_NO_MEMORY;
-    }
-    l->trial_tiles = 0u;
-    l->trial_running = true;
-    return A_OK;
-}
-
-/* Count up to max_tiles more field tiles of the trial: each is computed
- * into the trial field's single slot (the build reads only the map) and
- * given back. 1 while tiles are left, 0 when the count is done, or the
- * abort code (> 1) when it ended: NO_MEMORY if the field's pool is too
- * small for the new map's field. */
-static uint32_t trial_step(gard_fw_t *fw, uint32_t max_tiles)
-{
-    gard_fw_link_t *l = &fw->link;
-    gard_spring_field_t *t = &l->trial_field;
-    for (uint32_t k = 0u; k < max_tiles && l->spring_job.active; k++) {
-        const uint32_t tx = l->spring_job.next[0];
-        const uint32_t ty = l->spring_job.next[1];
-        if (gard_spring_job_step(&l->spring_job, t, &l->trial_map, l->scratch, l->scratch_bytes,
-                                 1u) < 0) {
-            l->trial_running = false;
-            return GARD_SDO_ABORT_NO_MEMORY;
-        }
-        if (t->grid.used != 0u) {
-            l->trial_tiles++;
-            (void)gard_grid_fill_tile(&t->grid, tx, ty, 255u);
-        }
-        if (l->trial_tiles > l->field->grid.slots) {
-            l->spring_job.active = 0;
-        }
-    }
-    if (l->spring_job.active) {
-        return 1u;
-    }
-    l->trial_running = false;
-    return l->trial_tiles > l->field->grid.slots ? GARD_SDO_ABORT_NO_MEMORY : A_OK;
-}
-
-/* After a failed trial: the old map is untouched, its field is rebuilt
- * from it (queued when staged) with the same zone and method. */
-static void trial_restore(gard_fw_t *fw)
-{
-    const gard_spring_field_t *f = fw->link.field;
-    (void)rebuild_field(fw, f->zone_mm, f->method);
-}
-
-/* The new map replaces the old one and the spring field is rebuilt (queued
- * when staged). The stream has been checked (map_commit_stream) and, unless
- * the field's pool holds every tile, its field counted (trial_*). ~8 M
- * Cortex-M4F instructions for the 5.6 KB circle: never inside an MCU tick. */
-static uint32_t map_commit_install(gard_fw_t *fw)
-{
-    gard_fw_link_t *l = &fw->link;
-    gard_map_t *m = l->map;
-    gard_spring_field_t *f = l->field;
-    if (gard_map_init(m, l->up_w, l->up_h, l->up_res, l->up_origin[0], l->up_origin[1],
-                      m->grid.index, l->map_index_cap, m->grid.pool,
-                      (size_t)m->grid.slots * m->grid.tile_bytes) != GARD_OK ||
-        gard_map_codec_apply(m, l->upload, l->upload_len) != GARD_OK) {
-        return GARD_SDO_ABORT_GENERAL; /* cannot happen after the checks above */
-    }
-    l->map_crc = l->up_crc;
-    l->map_gen++;
-    l->upload_committed = true;
-    if (l->ctrl != NULL) {
-        gard_ctrl_reset(l->ctrl);
-    }
-    if (f != NULL) {
-        return rebuild_field(fw, f->zone_mm, f->method);
-    }
-    return A_OK;
-}
-
-/* The whole commit in one call (the host, spring_staged = 0): nothing is
- * installed unless the map and its spring field both fit. */
-static uint32_t map_commit_apply(gard_fw_t *fw)
-{
-    uint32_t mixed = 0u;
-    uint32_t code = map_commit_stream(&fw->link, &mixed);
-    if (code != A_OK) {
-        return code;
-    }
-    if (!field_fits_anyway(&fw->link)) {
-        code = trial_begin(fw, mixed);
-        while (code == A_OK && (code = trial_step(fw, 0xFFFFu)) == 1u) {
-        }
-        if (code != A_OK) {
-            trial_restore(fw);
-            return code;
-        }
-    }
-    return map_commit_install(fw);
-}
-
-/* 0x2310:7. With cfg.spring_staged (the MCU) the commit is checked for its
- * geometry and queued; gard_fw_background_step runs it and 0x2310:10 holds
- * its outcome (the abort code the request would have answered, 0 = done,
- * 1 = queued). Meanwhile the upload objects, edits and modes answer
- * "device state". */
-static uint32_t map_commit(gard_fw_t *fw)
-{
-    gard_fw_link_t *l = &fw->link;
-    const uint32_t c = map_commit_check(fw, fw->cfg.spring_staged == 0u);
-    if (c != A_OK) {
-        return c;
-    }
-    if (fw->cfg.spring_staged != 0u) {
-        l->commit_status = GARD_FW_COMMIT_PENDING;
-        l->commit_pending = true;
-        return A_OK;
-    }
-    return map_commit_apply(fw);
-}
-
-/* The edit's parameters, checked before anything is painted or queued. */
-static uint32_t map_edit_check(const gard_fw_t *fw)
-{
-    const gard_fw_link_t *l = &fw->link;
-    const float *p = l->edit_p;
-    uint32_t k;
-    if (l->map == NULL) {
-        return GARD_SDO_ABORT_STATE;
-    }
-    for (k = 0u; k < 4u; k++) {
-        if (!gard_finite(p[k])) {
-            return GARD_SDO_ABORT_VALUE;
-        }
-    }
-    if (l->edit_shape != 2u && p[2] <= 0.0f) { /* disc radius, polyline width */
-        return GARD_SDO_ABORT_VALUE;
-    }
-    if (l->edit_shape == 3u && l->poly_bytes < 8u) {
-        return GARD_SDO_ABORT_NO_DATA;
-    }
-    return A_OK;
-}
-
-/* Paint the checked edit (atomic: ENOMEM leaves the map as it was), then
- * bring the spring field along: queued for the main loop (staged) or in
- * place. The painter publishes each tile's index entry before it frees a
- * slot (gard_grid.c), so a tick that preempts a staged paint reads the old
- * or the new value of each cell. */
-static uint32_t map_edit_apply(gard_fw_t *fw)
-{
-    gard_fw_link_t *l = &fw->link;
-    const float *p = l->edit_p;
-    gard_rect_t r;
-    gard_status_t st;
-    memset(&r, 0, sizeof(r));
-    switch (l->edit_shape) {
-    case 1u: st = gard_map_disc(l->map, p[0], p[1], p[2], l->edit_value, &r); break;
-    case 2u: st = gard_map_rect(l->map, p[0], p[1], p[2], p[3], l->edit_value, &r); break;
-    default:
-        st = gard_map_polyline(l->map, l->poly, l->poly_bytes / 8u, p[2], l->edit_value, &r);
-        break;
-    }
-    if (st == GARD_ENOMEM) {
-        return GARD_SDO_ABORT_NO_MEMORY;
-    }
-    if (st != GARD_OK) {
-        return GARD_SDO_ABORT_VALUE;
-    }
-    l->map_gen++;
-    if (l->field != NULL && fw->cfg.spring_staged != 0u) {
-        /* masked: a tick's rebuild request may set the pending flags too */
-        const uint32_t saved = fw->hal->critical_enter(fw->hal->ctx);
-        if (r.x0 < r.x1 && r.y0 < r.y1) {
-            if (!l->spring_pending_edit) {
-                l->spring_pending = r;
-            } else {
-                gard_rect_t *q = &l->spring_pending;
-                q->x0 = r.x0 < q->x0 ? r.x0 : q->x0;
-                q->y0 = r.y0 < q->y0 ? r.y0 : q->y0;
-                q->x1 = r.x1 > q->x1 ? r.x1 : q->x1;
-                q->y1 = r.y1 > q->y1 ? r.y1 : q->y1;
-            }
-            l->spring_pending_edit = true;
-        }
-        fw->hal->critical_exit(fw->hal->ctx, saved);
-        return A_OK;
-    }
-    if (l->field != NULL && l->field->valid != 0 && r.x0 < r.x1 && r.y0 < r.y1 &&
-        gard_spring_update(l->field, l->map, &r, l->scratch, l->scratch_bytes) != GARD_OK) {
-        return GARD_SDO_ABORT_NO_MEMORY;
-    }
-    return A_OK;
-}
-
-/* 0x2320:7. With cfg.spring_staged (the MCU) an edit is only checked and
- * queued: painting a 50 x 50 mm rectangle takes ~0.18 M instructions, more
- * than a 1 ms tick at 168 MHz, so gard_fw_background_step paints it and
- * 0x2320:8 tells when. One edit at a time: while one is queued, the edit
- * objects, 0x2321 and a map commit answer "device state". */
-static uint32_t map_edit(gard_fw_t *fw)
-{
-    gard_fw_link_t *l = &fw->link;
-    const uint32_t c = map_edit_check(fw);
-    if (c != A_OK) {
-        return c;
-    }
-    if (fw->cfg.spring_staged != 0u) {
-        l->edit_status = GARD_FW_EDIT_PENDING;
-        l->edit_pending = true;
-        return A_OK;
-    }
-    return map_edit_apply(fw);
-}
-
-static uint32_t write_domain(gard_fw_t *fw, uint16_t index, uint32_t offset, const uint8_t *data,
-                             uint32_t len, uint32_t total, bool last)
-{
-    gard_fw_link_t *l = &fw->link;
-    if (index == 0x2311u) {
-        if (l->commit_pending) {
-            return GARD_SDO_ABORT_STATE; /* the queued commit reads the buffer */
-        }
-        if (data == NULL && !last) { /* open */
-            if (l->upload == NULL || total > l->upload_cap) {
-                l->upload_len = 0u;
-                return GARD_SDO_ABORT_NO_MEMORY;
-            }
-            l->upload_len = 0u;
-            l->upload_open = true;
-            l->upload_committed = false;
-            return A_OK;
-        }
-        if (data == NULL) { /* the transfer died */
-            l->upload_len = 0u;
-            l->upload_open = false;
-            return A_OK;
-        }
-        if (!l->upload_open || offset > l->upload_cap || len > l->upload_cap - offset) {
-            l->upload_len = 0u;
-            l->upload_open = false;
-            return GARD_SDO_ABORT_NO_MEMORY;
-        }
-        memcpy(l->upload + offset, data, len);
-        if (last) {
-            l->upload_len = offset + len;
-            l->upload_open = false;
-            (void)total;
-        }
-        return A_OK;
-    }
-    /* 0x2321 polyline points */
-    if (l->edit_pending) {
-        return GARD_SDO_ABORT_STATE; /* the queued edit still reads them */
-    }
-    if (data == NULL && !last) {
-        if (total < 8u || total > sizeof(l->poly) || (total % 8u) != 0u) {
-            return GARD_SDO_ABORT_LENGTH;
-        }
-        l->poly_bytes = 0u;
-        return A_OK;
-    }
-    if (data == NULL) {
-        l->poly_bytes = 0u;
-        return A_OK;
-    }
-    if (offset > sizeof(l->poly) || len > sizeof(l->poly) - offset) {
-        l->poly_bytes = 0u;
-        return GARD_SDO_ABORT_LENGTH;
-    }
-    memcpy((uint8_t *)l->poly + offset, data, len);
-    if (last) {
-        uint32_t k;
-        for (k = 0u; k < (offset + len) / 4u; k++) {
-            if (!gard_finite(l->poly[k])) {
-                l->poly_bytes = 0u;
-                return GARD_SDO_ABORT_VALUE;
-            }
-        }
-        l->poly_bytes = offset + len;
-    }
-    return A_OK;
 }
 
 uint32_t gard_fw_od_write(void *ctx, uint16_t index, uint8_t sub, uint32_t offset,
@@ -1253,6 +653,7 @@ uint32_t gard_fw_od_write(void *ctx, uint16_t index, uint8_t sub, uint32_t offse
 {
     gard_fw_t *fw = fw_of(ctx);
     gard_fw_link_t *l;
+    gard_fw_store_t *s;
     const gard_od_entry_t *e;
     uint32_t code;
     float f;
@@ -1260,6 +661,7 @@ uint32_t gard_fw_od_write(void *ctx, uint16_t index, uint8_t sub, uint32_t offse
         return GARD_SDO_ABORT_GENERAL;
     }
     l = &fw->link;
+    s = &fw->store;
     e = find(index, sub, &code);
     if (e == NULL) {
         return code;
@@ -1268,7 +670,8 @@ uint32_t gard_fw_od_write(void *ctx, uint16_t index, uint8_t sub, uint32_t offse
         return GARD_SDO_ABORT_READ_ONLY;
     }
     if (e->type == GARD_OD_DOMAIN) {
-        return write_domain(fw, index, offset, data, len, total, last);
+        return (index == 0x2311u) ? gard_fw_store_upload_data(fw, offset, data, len, total, last)
+                                 : gard_fw_store_polyline(fw, offset, data, len, total, last);
     }
     if (data == NULL || offset != 0u || !last) {
         return A_OK; /* fixed-size objects only see complete values */
@@ -1346,17 +749,17 @@ uint32_t gard_fw_od_write(void *ctx, uint16_t index, uint8_t sub, uint32_t offse
         if (sub == 4u) {
             return (data[0] == 1u) ? move_go(fw) : GARD_SDO_ABORT_VALUE;
         }
-        code = (sub == 3u) ? check_f(f, 0.0f, true, l->max_speed) : check_xy(l, sub - 1u, f);
+        code = (sub == 3u) ? gard_fw_check_f(f, 0.0f, true, s->limits.max_speed_mm_s) : check_xy(s, sub - 1u, f);
         if (code == A_OK) {
-            l->move[sub - 1u] = f;
+            *(sub == 3u ? &s->move_speed_mm_s : &s->move_mm[sub - 1u]) = f;
         }
         return code;
     case 0x2100u:
         return write_param(fw, sub, data);
     case 0x2200u:
-        return write_limit(fw, sub, f);
+        return gard_fw_store_set_limit(fw, sub, f);
     case 0x2310u:
-        if (l->commit_pending) {
+        if (s->upload.commit_pending) {
             return GARD_SDO_ABORT_STATE; /* the queued commit still reads them */
         }
         switch (sub) {
@@ -1369,55 +772,55 @@ uint32_t gard_fw_od_write(void *ctx, uint16_t index, uint8_t sub, uint32_t offse
             if (v > GARD_GRID_MAX_SIDE) {
                 return GARD_SDO_ABORT_TOO_HIGH;
             }
-            if (sub == 1u) { l->up_w = v; } else { l->up_h = v; }
+            if (sub == 1u) { s->upload.width_cells = v; } else { s->upload.height_cells = v; }
             return A_OK;
         }
         case 3u:
-            code = check_f(f, 0.0f, true, 100.0f);
-            if (code == A_OK) { l->up_res = f; }
+            code = gard_fw_check_f(f, 0.0f, true, 100.0f);
+            if (code == A_OK) { s->upload.res_mm = f; }
             return code;
         case 4u:
         case 5u:
-            code = check_f(f, -1.0e4f, false, 1.0e4f);
-            if (code == A_OK) { l->up_origin[sub - 4u] = f; }
+            code = gard_fw_check_f(f, -1.0e4f, false, 1.0e4f);
+            if (code == A_OK) { s->upload.origin_mm[sub - 4u] = f; }
             return code;
         case 6u:
-            l->up_crc = gard_co_get_u32(data);
+            s->upload.crc = gard_co_get_u32(data);
             return A_OK;
         default: /* 7 commit; not under a queued edit's paint */
-            if (l->edit_pending) {
+            if (s->edit.pending) {
                 return GARD_SDO_ABORT_STATE;
             }
-            return (data[0] == 1u) ? map_commit(fw) : GARD_SDO_ABORT_VALUE;
+            return (data[0] == 1u) ? gard_fw_store_commit(fw) : GARD_SDO_ABORT_VALUE;
         }
     case 0x2320u:
-        if (l->edit_pending || l->commit_pending) {
+        if (s->edit.pending || s->upload.commit_pending) {
             return GARD_SDO_ABORT_STATE; /* the queued edit still reads them */
         }
         if (sub == 1u) {
             if (data[0] < 1u) { return GARD_SDO_ABORT_TOO_LOW; }
             if (data[0] > 3u) { return GARD_SDO_ABORT_TOO_HIGH; }
-            l->edit_shape = data[0];
+            s->edit.shape = data[0];
             return A_OK;
         }
         if (sub == 2u) {
             if (data[0] > 1u) { return GARD_SDO_ABORT_TOO_HIGH; }
-            l->edit_value = data[0];
+            s->edit.value = data[0];
             return A_OK;
         }
         if (sub == 7u) {
-            return (data[0] == 1u) ? map_edit(fw) : GARD_SDO_ABORT_VALUE;
+            return (data[0] == 1u) ? gard_fw_store_edit(fw) : GARD_SDO_ABORT_VALUE;
         }
-        code = check_f(f, -1.0e4f, false, 1.0e4f);
+        code = gard_fw_check_f(f, -1.0e4f, false, 1.0e4f);
         if (code == A_OK) {
-            l->edit_p[sub - 3u] = f;
+            s->edit.p_mm[sub - 3u] = f;
         }
         return code;
     case 0x2400u:
     case 0x2401u:
-        code = check_xy(l, sub - 1u, f);
+        code = check_xy(s, sub - 1u, f);
         if (code == A_OK) {
-            (index == 0x2400u ? l->vlp : l->game)[sub - 1u] = f;
+            (index == 0x2400u ? s->vlp_mm : s->game_mm)[sub - 1u] = f;
         }
         return code;
     default:
@@ -1430,6 +833,7 @@ uint32_t gard_fw_od_write(void *ctx, uint16_t index, uint8_t sub, uint32_t offse
 static void rpdo(gard_fw_t *fw, const gard_hal_can_frame_t *f, bool vlp)
 {
     gard_fw_link_t *l = &fw->link;
+    gard_fw_store_t *s = &fw->store;
     float x, y;
     if (l->nmt != GARD_CO_STATE_OPERATIONAL) {
         return;
@@ -1440,20 +844,20 @@ static void rpdo(gard_fw_t *fw, const gard_hal_can_frame_t *f, bool vlp)
     }
     x = get_f(&f->data[0]);
     y = get_f(&f->data[4]);
-    if (check_xy(l, 0u, x) != A_OK || check_xy(l, 1u, y) != A_OK) {
+    if (check_xy(s, 0u, x) != A_OK || check_xy(s, 1u, y) != A_OK) {
         l->rpdo_rejected++;
         return;
     }
     if (!vlp) {
-        l->game[0] = x;
-        l->game[1] = y;
+        s->game_mm[0] = x;
+        s->game_mm[1] = y;
         return;
     }
-    l->vlp[0] = x;
-    l->vlp[1] = y;
-    if (l->ctrl != NULL && current_mode(fw) == (uint8_t)GARD_MODE_GUIDED) {
-        l->ctrl->vlp_mm[0] = x;
-        l->ctrl->vlp_mm[1] = y;
+    s->vlp_mm[0] = x;
+    s->vlp_mm[1] = y;
+    if (s->ctrl != NULL && current_mode(fw) == (uint8_t)GARD_MODE_GUIDED) {
+        s->ctrl->vlp_mm[0] = x;
+        s->ctrl->vlp_mm[1] = y;
     }
 }
 
@@ -1534,83 +938,6 @@ static void tpdo(const gard_fw_t *fw, uint32_t k, gard_hal_can_frame_t *f)
         gard_co_put_u32(&f->data[4], fw->safety.latched);
         break;
     }
-}
-
-int32_t gard_fw_background_step(gard_fw_t *fw, uint32_t max_tiles)
-{
-    if (fw == NULL || max_tiles == 0u) {
-        return GARD_EINVAL;
-    }
-    gard_fw_link_t *l = &fw->link;
-    if (l->map == NULL) {
-        return 0;
-    }
-    if (l->commit_pending) {
-        /* A queued upload commit (~8 M instructions for the circle): CRC,
-         * stream check, then, when the field's pool could run out, the new
-         * map's field counted max_tiles tiles a call, then the install.
-         * Modes, edits and zone changes are refused meanwhile, so no tick
-         * reads the map or the field. */
-        uint32_t code;
-        if (l->trial_running) {
-            code = trial_step(fw, max_tiles);
-            if (code == 1u) {
-                return 1;
-            }
-            if (code == A_OK) {
-                code = map_commit_install(fw);
-            } else {
-                trial_restore(fw);
-            }
-        } else {
-            uint32_t mixed = 0u;
-            code = upload_crc_ok(l) ? map_commit_stream(l, &mixed) : GARD_SDO_ABORT_CRC;
-            if (code == A_OK && !field_fits_anyway(l)) {
-                code = trial_begin(fw, mixed);
-                if (code == A_OK) {
-                    return 1; /* counted in the next calls */
-                }
-                trial_restore(fw);
-            } else if (code == A_OK) {
-                code = map_commit_install(fw);
-            }
-        }
-        l->commit_status = code;
-        l->commit_pending = false;
-        return 1 + (l->spring_pending_rebuild || l->spring_job.active ? 1 : 0);
-    }
-    if (l->edit_pending) {
-        /* A queued map edit, unmasked: the tick reads the map meanwhile.
-         * edit_pending is cleared last (after the call's stores), so the
-         * tick refuses new edits until this one is in. */
-        l->edit_status = map_edit_apply(fw); /* 0 or the abort code the request would give */
-        l->edit_pending = false;
-        return 1 + (l->spring_job.active || l->spring_pending_edit ? 1 : 0);
-    }
-    if (l->field == NULL) {
-        return 0;
-    }
-    /* Take what the tick queued, with the tick masked for these few stores
-     * (clearing the field for a rebuild is O(tiles) index writes). */
-    const uint32_t saved = fw->hal->critical_enter(fw->hal->ctx);
-    if (l->spring_pending_rebuild) {
-        (void)gard_spring_job_rebuild(&l->spring_job, l->field);
-        l->spring_pending_rebuild = false;
-        l->spring_pending_edit = false;
-    } else if (l->spring_pending_edit) {
-        (void)gard_spring_job_add(&l->spring_job, l->field, &l->spring_pending);
-        l->spring_pending_edit = false;
-    }
-    fw->hal->critical_exit(fw->hal->ctx, saved);
-    if (!l->spring_job.active) {
-        return 0;
-    }
-    /* Unmasked: only this context writes the field's tiles; the tick reads
-     * them (a tile being copied reads part old, part new values, both valid
-     * extensions) and may edit the map meanwhile, which queues that region
-     * again. */
-    return gard_spring_job_step(&l->spring_job, l->field, l->map, l->scratch, l->scratch_bytes,
-                                max_tiles);
 }
 
 int32_t gard_fw_link_tick(gard_fw_t *fw, uint64_t now_us, gard_hal_can_frame_t *out, uint32_t cap)

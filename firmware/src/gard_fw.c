@@ -105,6 +105,7 @@ gard_status_t gard_fw_init(gard_fw_t *fw, const gard_hal_t *hal, const gard_fw_c
     fw->state_us = now;
     fw->need_reconfigure = true;
     fw->last_reset = GARD_OK;
+    gard_fw_store_init(fw);
     if (gard_fw_link_init(fw) != GARD_OK) {
         memset(fw, 0, sizeof(*fw));
         return GARD_EINVAL;
@@ -811,7 +812,7 @@ gard_status_t gard_fw_run_mode(gard_fw_t *fw, uint32_t mode)
         return GARD_EINVAL;
     }
     if ((fw->state != GARD_FW_STATE_READY && fw->state != GARD_FW_STATE_RUNNING) ||
-        !both_homed(fw) || fw->link.commit_pending) {
+        !both_homed(fw) || fw->store.upload.commit_pending) {
         /* a queued upload commit (cfg.spring_staged) replaces the map first */
         return GARD_ESTATE;
     }

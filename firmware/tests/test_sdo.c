@@ -1347,7 +1347,7 @@ static void test_strict_transfers(void)
         memcpy(&sg[1], name + 14, 2u);
         CHECK_EQ(sdo(sg), 1);
         CHECK_EQ(R.data[0], 0x20u);
-        CHECK_EQ(FW.link.poly_bytes, 16u);
+        CHECK_EQ(FW.store.edit.poly_bytes, 16u);
         CHECK_EQ(upload(0x2321u, 0u, back, sizeof(back), &n), 0u);
         CHECK_EQ(n, 16u);
         CHECK(memcmp(back, name, 16u) == 0);

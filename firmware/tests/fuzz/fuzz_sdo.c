@@ -120,7 +120,7 @@ int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size)
             static const uint32_t ids[4] = {0x610u, 0x000u, 0x210u, 0x310u};
             f.id = ids[kind];
         }
-        const uint32_t gen0 = FW.link.map_gen, crc0 = FW.link.map_crc;
+        const uint32_t gen0 = FW.store.map_gen, crc0 = FW.store.map_crc;
         const int32_t valid0 = FIELD.valid;
         const uint32_t urgent = (f.id == 0x610u && f.dlc == 8u &&
                                  ((f.data[0] & 0xE0u) == 0x40u || f.data[0] == 0x2Fu))
@@ -139,7 +139,7 @@ int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size)
             __builtin_trap(); /* a safety request went unanswered */
         }
         if (n != 0u && r.data[0] == 0x80u) {
-            if (FW.link.map_gen != gen0 || FW.link.map_crc != crc0) {
+            if (FW.store.map_gen != gen0 || FW.store.map_crc != crc0) {
                 __builtin_trap(); /* a refused request changed the map */
             }
             if (CFG.spring_staged == 0u && valid0 == 1 && FIELD.valid != 1 &&
