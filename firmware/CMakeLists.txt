@@ -14,6 +14,8 @@ set(GARD_FW_SOURCES
     src/sdo_server.c
     src/bus_budget.c
     src/map_codec.c
+    src/od.c
+    src/device_od_table.c
     src/device_od.c
     src/store.c
     src/gard_fw.c)

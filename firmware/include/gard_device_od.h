@@ -29,18 +29,28 @@ extern "C" {
 #endif
 
 #define GARD_FW_LINK_NODE 0x10u
-#define GARD_FW_LINK_TPDOS 5u
+#define GARD_FW_LINK_TPDOS 5u /* the table's GARD_OD_TPDOS (checked in device_od.c) */
+#define GARD_FW_LINK_RPDOS 2u /* ... GARD_OD_RPDOS: the leading point, the game target */
+/* A one-word filter of the TPDO COB-IDs (gard_fw_link_tx_queue looks them up
+ * only when a frame's bit is set): bits 1..5 of the COB-ID keep the frames
+ * of every tick out (SYNC 0x080, the drives' RPDOs 0x2xx / 0x3xx + 1, 2).
+ * A frame the filter lets through only costs the lookup. */
+#define GARD_FW_LINK_COB_BIT(cob) (1u << (((uint32_t)(cob) >> 1) & 31u))
 #define GARD_FW_LINK_TPDO_DLC 8u /* every TPDO carries 8 bytes */
 #define GARD_FW_LINK_HISTORY 8u
 #define GARD_FW_LINK_SDO_TIMEOUT_US 1000000u
 #define GARD_FW_LINK_HEARTBEAT_MS 100u
-#define GARD_FW_LINK_EVENT_MS 10u
 #define GARD_FW_LINK_MAX_EMCY_PER_TICK 4u
 
 typedef struct gard_fw_link {
     uint8_t node;
     uint8_t nmt;                 /* GARD_CO_STATE_* */
     gard_sdo_server_t sdo;
+    /* the PDOs' COB-IDs at this node, from the table at init (every frame
+     * in and out of a tick is compared against them) */
+    uint16_t tpdo_cob[GARD_FW_LINK_TPDOS];
+    uint16_t rpdo_cob[GARD_FW_LINK_RPDOS];
+    uint32_t tpdo_filter; /* bit GARD_FW_LINK_COB_BIT(cob) of each TPDO COB-ID */
     uint16_t event_ms[GARD_FW_LINK_TPDOS];
     uint64_t tpdo_next_us[GARD_FW_LINK_TPDOS];
     uint32_t announced;          /* latched faults already sent as EMCY */

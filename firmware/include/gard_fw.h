@@ -206,10 +206,11 @@ typedef struct gard_fw {
     gard_status_t last_reset;          /* result of the last reset request */
     uint32_t reset_refused;               /* persisting causes at refusal     */
     gard_fw_platform_t platform;          /* gard_fw_set_platform              */
-    /* what the host configures and the device runs on (gard_store.h) */
-    gard_fw_store_t store;
     /* host link: CANopen node 0x10 (gard_device_od.h) */
     gard_fw_link_t link;
+    /* what the host configures and the device runs on (gard_store.h); after
+     * the link, whose members the tick reads at short offsets */
+    gard_fw_store_t store;
     /* telemetry */
     gard_fw_telemetry_t telemetry;
     gard_fw_telemetry_t *ring;

@@ -4,7 +4,7 @@
     python firmware/od/gen_od.py --check  # exit 1 (naming the file) when an output differs
 
 Reads firmware/od/objects.toml and writes:
-  firmware/src/device_od_table.h                                  the table the firmware walks
+  firmware/src/device_od_table.c, firmware/src/device_od_table.h  the table the firmware walks
   firmware/gard.eds                                               the EDS of a CANopen master
   pygard/device_od.py                                             pygard's named objects
   docs/device-od.md (between its od-* markers)                    the object tables
@@ -31,6 +31,7 @@ from typing import Optional
 
 ROOT = Path(__file__).resolve().parents[2]
 SOURCE = ROOT / "firmware" / "od" / "objects.toml"
+OUT_C = ROOT / "firmware" / "src" / "device_od_table.c"
 OUT_H = ROOT / "firmware" / "src" / "device_od_table.h"
 OUT_EDS = ROOT / "firmware" / "gard.eds"
 OUT_PY = ROOT / "pygard" / "device_od.py"
@@ -131,6 +132,8 @@ class Entry:
     low_open: bool = False
     range_by: Optional[str] = None
     default_outside: str = ""  # why the boot value lies outside the range a write must be in
+    argument: bool = False     # a value outside the range is invalid (0x06090030), checked before the state
+    default_literal: bool = False  # the description's default is a number (the firmware can write it at boot)
     row: int = -1
     # resolved limits: (ref entry or None, offset) for C, and the EDS number
     c_low: tuple = (None, None)
@@ -166,7 +169,7 @@ def _sub_entries(o: dict) -> list[Entry]:
 
 _KEYS = {"name", "type", "access", "config", "lock", "pdo", "unit", "doc", "py", "bind", "hook", "value",
          "node_cob", "default", "init", "low", "high", "low_open", "range_by", "sub", "bits", "values",
-         "default_outside"}
+         "default_outside", "argument"}
 
 
 def _entry(idx: int, sub: int, d: dict, o: dict, is_var: bool = False) -> Entry:
@@ -185,7 +188,8 @@ def _entry(idx: int, sub: int, d: dict, o: dict, is_var: bool = False) -> Entry:
               py=d.get("py", ""), bind=d.get("bind"), hook=d.get("hook"), value=d.get("value"),
               node_cob=bool(d.get("node_cob")), default=d.get("default"), init=d.get("init"),
               low=d.get("low"), high=d.get("high"), low_open=bool(d.get("low_open")), range_by=d.get("range_by"),
-              default_outside=d.get("default_outside", ""))
+              default_outside=d.get("default_outside", ""), argument=bool(d.get("argument")),
+              default_literal=isinstance(d.get("default"), (int, float)) and not isinstance(d.get("default"), bool))
     return e
 
 
@@ -362,21 +366,199 @@ def _macro(name: str) -> str:
     return re.sub(r"[^A-Z0-9]+", "_", name.upper()).strip("_")
 
 
-ACCESS_C = {"ro": "GARD_OD_RO", "rw": "GARD_OD_RW", "wo": "GARD_OD_WO"}
+def _bits_f(v: float) -> int:
+    return struct.unpack("<I", struct.pack("<f", float(v)))[0]
 
 
-def c_table(od: OD) -> str:
-    """The table device_od.c walks: index, sub, type and access of every entry,
-    in (index, sub) order (its find is a binary search). The values, limits and
-    defaults are the firmware's own (device_od.c); tests/test_conformance.py
-    checks them against the EDS written from the same description."""
-    rows = [f"    {{0x{e.index:04X}u, {e.sub}u, {TYPES[e.type][3]}, {ACCESS_C[e.access]}}}, /* {e.name} */"
-            for e in od.entries]
-    return (f"/* {GENERATED}\n"
-            f" * The same description makes firmware/gard.eds (docs/device-od.md). */\n"
-            "#ifndef GARD_DEVICE_OD_TABLE_H\n#define GARD_DEVICE_OD_TABLE_H\n\n"
-            "static const gard_od_entry_t gard_od_table[] = {\n"
-            + "\n".join(rows) + "\n};\n\n#endif /* GARD_DEVICE_OD_TABLE_H */\n")
+def _c_raw(e: Entry, v) -> str:
+    """A value of entry e as the table's raw 32-bit pattern (REAL32: its IEEE bits)."""
+    if e.type == "R32":
+        if math.isinf(v):
+            return "0x7F800000u /* inf */" if v > 0 else "0xFF800000u /* -inf */"
+        return f"0x{_bits_f(v):08X}u /* {_f32_text(v)} */"
+    if e.type == "I32":
+        return f"0x{int(v) & 0xFFFFFFFF:08X}u"
+    return f"0x{int(v):X}u" if int(v) > 9 else f"{int(v)}u"
+
+
+def _c_limit(e: Entry, side: str) -> tuple[str, str]:
+    """(ref row, raw C limit) of one side: another entry's row and the offset
+    added to its value, a C constant by name (the table follows the header),
+    a number, or the type's whole range."""
+    ref, v = getattr(e, f"c_{side}")
+    if ref is not None:
+        return f"{ref.row}u", _c_raw(e, v)
+    if e.type in ("VSTR", "DOMAIN"):
+        return "GARD_OD_NO_REF", "0u"
+    if v is None:
+        lo_full, hi_full = INT_RANGE.get(e.type, (-math.inf, math.inf))
+        return "GARD_OD_NO_REF", _c_raw(e, lo_full if side == "low" else hi_full)
+    if isinstance(v, str):
+        m = CONST.match(v)
+        expr = m.group(1) + (f" {m.group(2)} {m.group(3)}" if m.group(2) else "")
+        return "GARD_OD_NO_REF", f"(uint32_t)({expr})"
+    return "GARD_OD_NO_REF", _c_raw(e, v)
+
+
+def _c_bind(e: Entry) -> tuple[str, str, str]:
+    """(binding kind, offset, C size) as C expressions."""
+    if e.type == "VSTR":
+        return "GARD_OD_STRING", "0u", "0u"
+    if e.value is not None:
+        return ("GARD_OD_NODE" if e.node_cob else "GARD_OD_CONST"), "0u", "0u"
+    if e.bind is None:
+        return "GARD_OD_HOOKED", "0u", "0u"
+    base, _, member = e.bind.partition(".")
+    ctype = {"fw": "gard_fw_t", "params": "gard_ctrl_params_t"}.get(base)
+    if ctype is None or not member:
+        raise DescriptionError(f"{e.key}: bind must be fw.<member> or params.<member>, got {e.bind!r}")
+    return ("GARD_OD_FW" if base == "fw" else "GARD_OD_PARAM",
+            f"(uint16_t)offsetof({ctype}, {member})", f"(uint8_t)sizeof((({ctype} *)0)->{member})")
+
+
+def _flags(e: Entry) -> str:
+    f = []
+    if e.access in ("ro", "rw"):
+        f.append("GARD_OD_READ")
+    if e.access in ("rw", "wo"):
+        f.append("GARD_OD_WRITE")
+    if e.config:
+        f.append("GARD_OD_CONFIG")
+    if e.low_open:
+        f.append("GARD_OD_LOW_OPEN")
+    if e.argument:
+        f.append("GARD_OD_ARGUMENT")
+    for k in e.lock:
+        if k not in ("commit", "edit"):
+            raise DescriptionError(f"{e.key}: lock must name commit or edit")
+        f.append(f"GARD_OD_LOCK_{k.upper()}")
+    if e.init not in (None, "boot", "comm"):
+        raise DescriptionError(f"{e.key}: init must be boot or comm")
+    # a default from the port's configuration ("cfg....") is the firmware's
+    # own boot value (gard_fw_store_init); the table writes the numbers
+    if e.init is not None and e.default_literal:
+        f.append("GARD_OD_INIT_BOOT" if e.init == "boot" else "GARD_OD_INIT_COMM")
+    if e.range_by == "hook":
+        f.append("GARD_OD_RANGE_HOOK")
+    return " | ".join(f) or "0u"
+
+
+def c_header(od: OD) -> str:
+    """device_od_table.h: the table's size, the hooks, the rows the firmware
+    names, the PDOs."""
+    n = len(od.entries)
+    hooks = ",\n".join(f"    GARD_OD_HOOK_{_macro(h)}" for h in od.hooks)
+    rows = "\n".join(f"#define GARD_OD_ROW_{_macro(e.py)} {e.row}u /* {e.key} {e.name} */"
+                     for e in od.entries if e.py)
+    extra = []
+    for o in od.objects:
+        for key, prefix in (("bits", "STATUS"), ("values", _macro(o["name"]))):
+            for item in o.get(key, []):
+                v = (f"(1u << {item[0]})" if key == "bits" else f"{item[0]}u")
+                extra.append(f"#define GARD_OD_{prefix}_{_macro(item[1])} {v} /* {item[2]} */")
+    nr = sum(1 for p in od.pdos if p["kind"] == "rpdo")
+    nt = len(od.pdos) - nr
+    most = max((len(p["map"]) for p in od.pdos), default=1)
+    return f"""/* {GENERATED}
+ * The object dictionary's table (gard_od.h): {n} entries in (index, sub) order;
+ * the same description makes firmware/gard.eds (docs/device-od.md). */
+#ifndef GARD_DEVICE_OD_TABLE_H
+#define GARD_DEVICE_OD_TABLE_H
+
+#include "gard_od.h"
+
+#define GARD_OD_ENTRIES {n}u
+#define GARD_OD_NODE_DEFAULT 0x{od.device['node']:02X}u
+#define GARD_OD_RPDOS {nr}u
+#define GARD_OD_TPDOS {nt}u
+#define GARD_OD_PDO_MAX_MAPPED {most}u
+
+/* The handlers of computed objects, commands and domains (firmware/src/device_od.c). */
+typedef enum gard_od_hook {{
+    GARD_OD_HOOK_NONE = 0,
+{hooks}
+}} gard_od_hook_t;
+
+/* Rows of the entries the firmware and pygard name. */
+{rows}
+
+{chr(10).join(extra)}
+
+/* A PDO: its COB-ID (plus the node id when node_cob), the rows it maps in
+ * frame order. */
+typedef struct gard_od_pdo {{
+    uint16_t cob;
+    uint8_t node_cob;
+    uint8_t n;
+    uint8_t row[GARD_OD_PDO_MAX_MAPPED];
+}} gard_od_pdo_t;
+
+extern const gard_od_entry_t gard_od_table[GARD_OD_ENTRIES];
+extern const char *const gard_od_strings[];
+extern const gard_od_pdo_t gard_od_rpdo[GARD_OD_RPDOS];
+extern const gard_od_pdo_t gard_od_tpdo[GARD_OD_TPDOS];
+
+#endif /* GARD_DEVICE_OD_TABLE_H */
+"""
+
+
+def c_source(od: OD) -> str:
+    """device_od_table.c: every entry's row (gard_od_entry_t), the strings and
+    the PDOs."""
+    lines = []
+    for e in od.entries:
+        bind, off, csize = _c_bind(e)
+        hook = f"GARD_OD_HOOK_{_macro(e.hook)}" if e.hook else "GARD_OD_HOOK_NONE"
+        lo_ref, lo = _c_limit(e, "low")
+        hi_ref, hi = _c_limit(e, "high")
+        if e.type == "VSTR":
+            val = f"{od.strings.index(e.value)}u"
+        elif e.value is not None:
+            val = _c_raw(e, e.value)
+        elif isinstance(e.default, (int, float)) and not isinstance(e.default, bool) and e.type != "DOMAIN":
+            val = _c_raw(e, e.default)
+        else:
+            val = "0u"
+        lines.append(f"    /* {e.key} {e.name} */\n"
+                     f"    {{0x{e.index:04X}u, {e.sub}u, {TYPES[e.type][3]}, {bind}, {hook},\n"
+                     f"     {_flags(e)},\n"
+                     f"     {off}, {csize}, {lo_ref}, {hi_ref},\n"
+                     f"     {val}, {lo}, {hi}}},")
+    strings = ", ".join(f'"{x}"' for x in od.strings)
+    pdos = {"rpdo": [], "tpdo": []}
+    for p in od.pdos:
+        rows = ", ".join(f"{od.entry(m).row}u" for m in p["map"])
+        pdos[p["kind"]].append(f"    {{0x{p['cob']:03X}u, {1 if p.get('node_cob') else 0}u, {len(p['map'])}u, {{{rows}}}}},"
+                               f" /* {', '.join(p['map'])} */")
+    return f"""/* {GENERATED} */
+#include "device_od_table.h"
+
+#include <stddef.h>
+
+#include "gard_fw.h"
+
+/* A row's offset is a uint16_t (gard_od.h): the build fails here when
+ * gard_fw_t outgrows it (C99 has no _Static_assert). */
+typedef char gard_od_offsets_fit[(sizeof(gard_fw_t) <= 0xFFFFu) ? 1 : -1];
+
+/* {{index, sub, type, binding, hook,
+ *  flags,
+ *  offset, C size, low ref row, high ref row,
+ *  value (or default), low, high}} */
+const gard_od_entry_t gard_od_table[GARD_OD_ENTRIES] = {{
+{chr(10).join(lines)}
+}};
+
+const char *const gard_od_strings[] = {{{strings}}};
+
+const gard_od_pdo_t gard_od_rpdo[GARD_OD_RPDOS] = {{
+{chr(10).join(pdos['rpdo'])}
+}};
+
+const gard_od_pdo_t gard_od_tpdo[GARD_OD_TPDOS] = {{
+{chr(10).join(pdos['tpdo'])}
+}};
+"""
 
 
 # -- EDS ----------------------------------------------------------------------------
@@ -641,7 +823,7 @@ def docs(od: OD, text: str) -> str:
 def outputs() -> dict:
     """Every generated file: path -> its text."""
     od = OD(tomllib.loads(SOURCE.read_text()), CFacts())
-    return {OUT_H: c_table(od), OUT_EDS: eds(od), OUT_PY: python(od),
+    return {OUT_H: c_header(od), OUT_C: c_source(od), OUT_EDS: eds(od), OUT_PY: python(od),
             OUT_DOC: docs(od, OUT_DOC.read_text())}
 
 

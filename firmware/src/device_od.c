@@ -1,44 +1,24 @@
-/* device_od.c - the host link's object dictionary and services (gard_device_od.h). */
+/* device_od.c - the host link (gard_device_od.h): NMT slave, the SDO
+ * server over the object dictionary engine (od.c), heartbeat consumer of the
+ * PC, EMCY producer, the PDOs; and the object dictionary's hooks (gard_od.h):
+ * the computed objects, commands, domains and writes with side effects. */
 #include "gard_device_od.h"
 
 #include <string.h>
 
+#include "device_od_table.h"
 #include "gard_bus_budget.h"
 #include "gard_canopen.h"
 #include "gard_fw.h"
+#include "gard_od.h"
 
-enum { GARD_OD_U8 = 1, GARD_OD_U16, GARD_OD_U32, GARD_OD_I32, GARD_OD_R32, GARD_OD_VSTR,
-       GARD_OD_DOMAIN };
-enum { GARD_OD_RO = 1, GARD_OD_RW, GARD_OD_WO };
-
-typedef struct gard_od_entry {
-    uint16_t index;
-    uint8_t sub;
-    uint8_t type;
-    uint8_t access;
-} gard_od_entry_t;
-
-#include "device_od_table.h"
-
-#define OD_N (sizeof(gard_od_table) / sizeof(gard_od_table[0]))
 #define BIT(f) GARD_FW_FAULT_BIT(f)
 #define A_OK 0u
 
-static const char k_name[] = "GARD controller";
-static const char k_hw[] = "emulated";
-static const char k_sw[] = "gard-fw 0.1";
-
-/* TPDO5 (target velocity) has no predefined COB-ID; 0x1A0 is node 0x20's
- * TPDO1 in the predefined set, free on a GARD bus (nodes 1, 2, 0x10). */
-static const uint32_t k_tpdo_cob[GARD_FW_LINK_TPDOS] = {0x190u, 0x290u, 0x390u, 0x490u, 0x1A0u};
-static const uint32_t k_tpdo_map[GARD_FW_LINK_TPDOS][5] = {
-    {0x25000120u, 0x25000220u, 0u, 0u, 0u},
-    {0x25010120u, 0x25010220u, 0u, 0u, 0u},
-    {0x25020120u, 0x25020220u, 0u, 0u, 0u},
-    {0x20000108u, 0x20000408u, 0x20000208u, 0x25030008u, 0x20000320u},
-    {0x25040120u, 0x25040220u, 0u, 0u, 0u}};
-static const uint8_t k_tpdo_n[GARD_FW_LINK_TPDOS] = {2u, 2u, 2u, 5u, 2u};
-static const uint32_t k_rpdo_map[2][2] = {{0x24000120u, 0x24000220u}, {0x24010120u, 0x24010220u}};
+/* The link's PDO timers and frames are the table's PDOs: RPDO1 the virtual
+ * leading point, RPDO2 the game target (rpdo), TPDO1..5 (tpdo). */
+typedef char gard_fw_link_tpdos_match[(GARD_FW_LINK_TPDOS == GARD_OD_TPDOS) ? 1 : -1];
+typedef char gard_fw_link_rpdos_match[(GARD_FW_LINK_RPDOS == GARD_OD_RPDOS) ? 1 : -1];
 
 /* ---- helpers ---------------------------------------------------------- */
 
@@ -59,69 +39,28 @@ static bool schedule_fits(const gard_fw_t *fw, uint16_t heartbeat_ms, uint32_t k
         &can, fw->cfg.tick_period_us, ev, GARD_FW_LINK_TPDOS, GARD_FW_LINK_TPDO_DLC));
 }
 
-static gard_fw_t *fw_of(void *ctx)
-{
-    return (gard_fw_t *)ctx;
-}
-
-static const gard_od_entry_t *find(uint16_t index, uint8_t sub, uint32_t *code)
-{
-    size_t i;
-    bool have_index = false;
-    for (i = 0u; i < OD_N; i++) {
-        if (gard_od_table[i].index == index) {
-            have_index = true;
-            if (gard_od_table[i].sub == sub) {
-                *code = A_OK;
-                return &gard_od_table[i];
-            }
-        }
-    }
-    *code = have_index ? GARD_SDO_ABORT_NO_SUB : GARD_SDO_ABORT_NO_OBJECT;
-    return NULL;
-}
-
-static uint32_t type_size(uint8_t t)
-{
-    switch (t) {
-    case GARD_OD_U8:
-        return 1u;
-    case GARD_OD_U16:
-        return 2u;
-    case GARD_OD_U32:
-    case GARD_OD_I32:
-    case GARD_OD_R32:
-        return 4u;
-    default:
-        return 0u;
-    }
-}
-
-static uint32_t highest_sub(uint16_t index)
-{
-    size_t i;
-    uint32_t top = 0u;
-    for (i = 0u; i < OD_N; i++) {
-        if (gard_od_table[i].index == index && gard_od_table[i].sub > top) {
-            top = gard_od_table[i].sub;
-        }
-    }
-    return top;
-}
-
+/* 0x2503 (and TPDO4's fourth byte). */
 static uint8_t status_flags(const gard_fw_t *fw)
 {
-    uint32_t m = fw->motion_flags;
-    uint32_t core = m >> GARD_FW_MOTION_CORE_FLAG_SHIFT;
-    uint8_t f = gard_fw_homed(fw) ? 1u : 0u;
-    f = (uint8_t)(f | (((m & GARD_FW_MOTION_FLAG_ARRIVED) != 0u) ? 2u : 0u));
-    f = (uint8_t)(f | (((core & (uint32_t)GARD_FLAG_IN_ZONE) != 0u) ? 4u : 0u));
-    f = (uint8_t)(f | (((core & ((uint32_t)GARD_FLAG_BLOCKED | (uint32_t)GARD_FLAG_OUTSIDE)) != 0u)
-                           ? 8u
-                           : 0u));
-    f = (uint8_t)(f | ((fw->store.upload.len_bytes != 0u && !fw->store.upload.committed) ? 16u : 0u));
-    f = (uint8_t)(f | (fw->link.host_missing ? 32u : 0u));
-    return f;
+    const uint32_t m = fw->motion_flags;
+    const uint32_t core = m >> GARD_FW_MOTION_CORE_FLAG_SHIFT;
+    uint32_t f = gard_fw_homed(fw) ? GARD_OD_STATUS_HOMED : 0u;
+    if ((m & GARD_FW_MOTION_FLAG_ARRIVED) != 0u) {
+        f |= GARD_OD_STATUS_MOVE_ARRIVED;
+    }
+    if ((core & (uint32_t)GARD_FLAG_IN_ZONE) != 0u) {
+        f |= GARD_OD_STATUS_IN_SOFT_ZONE;
+    }
+    if ((core & ((uint32_t)GARD_FLAG_BLOCKED | (uint32_t)GARD_FLAG_OUTSIDE)) != 0u) {
+        f |= GARD_OD_STATUS_BLOCKED;
+    }
+    if (fw->store.upload.len_bytes != 0u && !fw->store.upload.committed) {
+        f |= GARD_OD_STATUS_UPLOAD_STAGED;
+    }
+    if (fw->link.host_missing) {
+        f |= GARD_OD_STATUS_PC_HEARTBEAT_MISSING;
+    }
+    return (uint8_t)f;
 }
 
 static uint8_t current_mode(const gard_fw_t *fw)
@@ -133,6 +72,12 @@ static uint8_t current_mode(const gard_fw_t *fw)
     return 0u;
 }
 
+/* A PDO's COB-ID at this node (the table's 0x1400.. / 0x1800..:1). */
+static uint32_t pdo_cob(const gard_od_pdo_t *p, uint8_t node)
+{
+    return (uint32_t)p->cob + (p->node_cob != 0u ? node : 0u);
+}
+
 uint32_t gard_fw_link_tx_queue(const gard_fw_link_t *l, uint32_t cob_id)
 {
     uint32_t k;
@@ -142,8 +87,11 @@ uint32_t gard_fw_link_tx_queue(const gard_fw_link_t *l, uint32_t cob_id)
     if (l != NULL && cob_id == GARD_CO_COB_SDO_TX + l->node) {
         return GARD_HAL_CAN_SERVICE;
     }
+    if (l == NULL || (l->tpdo_filter & GARD_FW_LINK_COB_BIT(cob_id)) == 0u) {
+        return GARD_HAL_CAN_CONTROL;
+    }
     for (k = 0u; k < GARD_FW_LINK_TPDOS; k++) {
-        if (cob_id == k_tpdo_cob[k]) {
+        if (cob_id == l->tpdo_cob[k]) {
             return GARD_HAL_CAN_SERVICE;
         }
     }
@@ -198,16 +146,16 @@ bool gard_fw_link_host_check(gard_fw_link_t *l, uint64_t now_us)
     return l->host_missing;
 }
 
-static void comm_defaults(gard_fw_link_t *l)
+/* The communication objects' defaults (boot, NMT reset node / comm.): the
+ * table's INIT_COMM rows (event timers, PC heartbeat consumer) and the
+ * link's own state. */
+static void comm_defaults(gard_fw_t *fw)
 {
-    uint32_t k;
+    gard_fw_link_t *l = &fw->link;
     l->nmt = GARD_CO_STATE_OPERATIONAL; /* self-starting: the firmware is the bus master */
-    l->host_consumer = 0u;              /* 0x1016:1 default: off */
     l->host_missing = false;
-    for (k = 0u; k < GARD_FW_LINK_TPDOS; k++) {
-        l->event_ms[k] = GARD_FW_LINK_EVENT_MS;
-        l->tpdo_next_us[k] = 0u;
-    }
+    memset(l->tpdo_next_us, 0, sizeof(l->tpdo_next_us));
+    gard_od_init(fw, GARD_OD_INIT_COMM);
 }
 
 /* The safety commands and the state are answered even while a segmented
@@ -246,7 +194,15 @@ gard_status_t gard_fw_link_init(gard_fw_t *fw)
     l = &fw->link;
     memset(l, 0, sizeof(*l));
     l->node = gard_co_node_valid(fw->cfg.can.own_node) ? fw->cfg.can.own_node : GARD_FW_LINK_NODE;
-    comm_defaults(l);
+    for (uint32_t k = 0u; k < GARD_FW_LINK_TPDOS; k++) {
+        l->tpdo_cob[k] = (uint16_t)pdo_cob(&gard_od_tpdo[k], l->node);
+        l->tpdo_filter |= GARD_FW_LINK_COB_BIT(l->tpdo_cob[k]);
+    }
+    for (uint32_t k = 0u; k < GARD_FW_LINK_RPDOS; k++) {
+        l->rpdo_cob[k] = (uint16_t)pdo_cob(&gard_od_rpdo[k], l->node);
+    }
+    gard_od_init(fw, GARD_OD_INIT_BOOT); /* the store's numeric boot values */
+    comm_defaults(fw);
     fw->can.own_state = l->nmt;
     od.ctx = fw;
     if (gard_sdo_server_init(&l->sdo, l->node, GARD_FW_LINK_SDO_TIMEOUT_US, &od) != GARD_OK) {
@@ -255,26 +211,7 @@ gard_status_t gard_fw_link_init(gard_fw_t *fw)
     return GARD_OK;
 }
 
-/* ---- read --------------------------------------------------------------- */
-
-/* ctx stays non-const: it is the gard_sdo_od_t callback signature */
-// cppcheck-suppress constParameter
-uint32_t gard_fw_od_info(void *ctx, uint16_t index, uint8_t sub, gard_sdo_info_t *out)
-{
-    uint32_t code;
-    const gard_od_entry_t *e;
-    if (ctx == NULL || out == NULL) {
-        return GARD_SDO_ABORT_GENERAL;
-    }
-    e = find(index, sub, &code);
-    if (e == NULL) {
-        return code;
-    }
-    out->size = type_size(e->type);
-    out->readable = (e->access != GARD_OD_WO) ? 1u : 0u;
-    out->writable = (e->access != GARD_OD_RO) ? 1u : 0u;
-    return A_OK;
-}
+/* ---- the object dictionary's hooks (gard_od.h) ---------------------------- */
 
 static void put_f(uint8_t *b, float f)
 {
@@ -291,245 +228,56 @@ static float get_f(const uint8_t *b)
     return f;
 }
 
-static float param_value(const gard_fw_t *fw, uint8_t sub)
+static uint32_t bits_of(float f)
 {
-    const gard_ctrl_params_t *p = &fw->store.params;
+    uint32_t u;
+    memcpy(&u, &f, sizeof(u));
+    return u;
+}
+
+/* 0x2300: the installed map's geometry (0 without a map). */
+static uint32_t active_map(const gard_fw_t *fw, uint8_t sub)
+{
+    const gard_map_t *m = fw->store.map;
+    if (m == NULL) {
+        return 0u;
+    }
     switch (sub) {
-    case 1u: return p->path_speed_mm_s;
-    case 2u: return p->path_dir[0];
-    case 3u: return p->path_dir[1];
-    case 5u: return p->admittance.mass_kg;
-    case 6u: return p->admittance.damping_n_s_per_m;
-    case 7u: return p->admittance.friction_mu;
-    case 8u: return p->impedance.k_n_per_mm;
-    case 9u: return p->impedance.c_n_s_per_mm;
-    case 10u: return p->ievc.lookahead_s;
-    case 11u: return p->guide_k_n_per_mm;
-    case 12u: return p->guide_c_n_s_per_mm;
-    case 13u: return p->guide_lead_mm;
-    case 14u: return fw->store.field != NULL ? fw->store.field->zone_mm : 0.0f;
-    case 16u: return p->ievc.recovery_speed_mm_s;
-    default: return 0.0f;
+    case 1u: return m->grid.width;
+    case 2u: return m->grid.height;
+    case 3u: return bits_of(m->res_mm);
+    case 4u: return bits_of(m->origin_mm[0]);
+    case 5u: return bits_of(m->origin_mm[1]);
+    case 8u: return m->grid.used;
+    default: return m->grid.slots; /* 9 */
     }
 }
 
-/* Fixed-size value of an object into v[4] (little-endian). */
-static uint32_t read_value(const gard_fw_t *fw, uint16_t index, uint8_t sub, uint8_t *v)
+uint32_t gard_od_hook_read(const gard_fw_t *fw, const gard_od_entry_t *e, uint32_t *raw)
 {
     const gard_fw_link_t *l = &fw->link;
-    const gard_fw_store_t *s = &fw->store;
-    memset(v, 0, 4u);
-    switch (index) {
-    case 0x1000u: return A_OK;
-    case 0x1001u: v[0] = gard_fw_link_error_register(fw->safety.latched); return A_OK;
-    case 0x1003u:
-        if (sub == 0u) {
-            v[0] = l->history_n;
-            return A_OK;
-        }
-        if (sub > l->history_n) {
+    const gard_spring_field_t *field = fw->store.field;
+    switch (e->hook) {
+    case GARD_OD_HOOK_ERROR_REGISTER: *raw = gard_fw_link_error_register(fw->safety.latched); break;
+    case GARD_OD_HOOK_ERROR_HISTORY:
+        if (e->sub > l->history_n) {
             return GARD_SDO_ABORT_NO_DATA;
         }
-        gard_co_put_u32(v, l->history[sub - 1u]);
-        return A_OK;
-    case 0x1014u: gard_co_put_u32(v, GARD_CO_COB_EMCY + l->node); return A_OK;
-    case 0x1016u:
-        if (sub == 0u) { v[0] = 1u; } else { gard_co_put_u32(v, l->host_consumer); }
-        return A_OK;
-    case 0x1017u: gard_co_put_u16(v, fw->can.cfg.own_heartbeat_ms); return A_OK;
-    case 0x1018u: {
-        static const uint32_t id[5] = {4u, 0u, 0x47415244u, 0x00010000u, 1u};
-        if (sub == 0u) { v[0] = 4u; } else { gard_co_put_u32(v, id[sub]); }
-        return A_OK;
-    }
-    case 0x1200u:
-        if (sub == 0u) { v[0] = 2u; }
-        else { gard_co_put_u32(v, (sub == 1u ? GARD_CO_COB_SDO_RX : GARD_CO_COB_SDO_TX) + l->node); }
-        return A_OK;
-    case 0x1400u:
-    case 0x1401u:
-        if (sub == 0u) { v[0] = 2u; }
-        else if (sub == 1u) { gard_co_put_u32(v, (index == 0x1400u ? 0x200u : 0x300u) + l->node); }
-        else { v[0] = 0xFFu; }
-        return A_OK;
-    case 0x1600u:
-    case 0x1601u:
-        if (sub == 0u) { v[0] = 2u; } else { gard_co_put_u32(v, k_rpdo_map[index - 0x1600u][sub - 1u]); }
-        return A_OK;
-    case 0x1800u: case 0x1801u: case 0x1802u: case 0x1803u: case 0x1804u: {
-        uint32_t k = (uint32_t)index - 0x1800u;
-        if (sub == 0u) { v[0] = 5u; }
-        else if (sub == 1u) { gard_co_put_u32(v, k_tpdo_cob[k]); }
-        else if (sub == 2u) { v[0] = 0xFEu; }
-        else if (sub == 5u) { gard_co_put_u16(v, l->event_ms[k]); }
-        return A_OK;
-    }
-    case 0x1A00u: case 0x1A01u: case 0x1A02u: case 0x1A03u: case 0x1A04u: {
-        uint32_t k = (uint32_t)index - 0x1A00u;
-        if (sub == 0u) { v[0] = k_tpdo_n[k]; } else { gard_co_put_u32(v, k_tpdo_map[k][sub - 1u]); }
-        return A_OK;
-    }
-    case 0x2000u:
-        switch (sub) {
-        case 1u: v[0] = (uint8_t)fw->state; break;
-        case 2u: v[0] = (uint8_t)fw->safety.first; break;
-        case 3u: gard_co_put_u32(v, fw->safety.latched); break;
-        case 4u: v[0] = current_mode(fw); break;
-        case 5u: v[0] = gard_fw_homed(fw) ? 1u : 0u; break;
-        case 6u: gard_co_put_u32(v, fw->motion_flags); break;
-        case 7u: gard_co_put_u32(v, (uint32_t)s->last_cmd); break;
-        default: v[0] = (uint8_t)highest_sub(index); break;
-        }
-        return A_OK;
-    case 0x2001u:
-        switch (sub) {
-        case 1u: v[0] = fw->platform.reset_cause; break;
-        case 2u: v[0] = fw->platform.brown_out_level; break;
-        case 3u: v[0] = fw->platform.readout_protect; break;
-        default: v[0] = (uint8_t)highest_sub(index); break;
-        }
-        return A_OK;
-    case 0x2002u:
-        switch (sub) {
-        case 1u: gard_co_put_u32(v, fw->tick_count); break;
-        case 2u: gard_co_put_u32(v, fw->last_duration_us); break;
-        case 3u: gard_co_put_u32(v, fw->max_duration_us); break;
-        case 4u: gard_co_put_u32(v, fw->max_gap_us); break;
-        default: v[0] = (uint8_t)highest_sub(index); break;
-        }
-        return A_OK;
-    case 0x2011u: v[0] = current_mode(fw); return A_OK;
-    case 0x2012u:
-        if (sub == 0u) { v[0] = 4u; } else { put_f(v, (sub == 3u ? s->move_speed_mm_s : s->move_mm[sub - 1u])); }
-        return A_OK;
-    case 0x2100u:
-        if (sub == 0u) { v[0] = (uint8_t)highest_sub(index); }
-        else if (sub == 4u) { v[0] = (uint8_t)(s->params.path_centerline != 0u ? 1u : 0u); }
-        else if (sub == 15u) { v[0] = (uint8_t)(s->field != NULL ? s->field->method : 0u); }
-        else { put_f(v, param_value(fw, sub)); }
-        return A_OK;
-    case 0x2200u:
-    case 0x2201u: {
-        float lim[6];
-        if (index == 0x2200u) {
-            lim[0] = s->limits.max_speed_mm_s; lim[1] = s->limits.max_force_n;
-            lim[2] = s->limits.ws_min_mm[0]; lim[3] = s->limits.ws_min_mm[1]; lim[4] = s->limits.ws_max_mm[0]; lim[5] = s->limits.ws_max_mm[1];
-        } else {
-            lim[0] = gard_fw_device_speed_mm_s(fw); lim[1] = gard_fw_device_force_n(fw);
-            lim[2] = fw->cfg.safety.soft_min_mm[0]; lim[3] = fw->cfg.safety.soft_min_mm[1];
-            lim[4] = fw->cfg.safety.soft_max_mm[0]; lim[5] = fw->cfg.safety.soft_max_mm[1];
-        }
-        if (sub == 0u) { v[0] = 6u; } else { put_f(v, lim[sub - 1u]); }
-        return A_OK;
-    }
-    case 0x2300u: {
-        const gard_map_t *m = s->map;
-        if (sub == 0u) { v[0] = 9u; return A_OK; }
-        if (m == NULL) { return (sub == 6u || sub == 7u) ? (gard_co_put_u32(v, sub == 6u ? s->map_crc : s->map_gen), A_OK) : A_OK; }
-        switch (sub) {
-        case 1u: gard_co_put_u16(v, m->grid.width); break;
-        case 2u: gard_co_put_u16(v, m->grid.height); break;
-        case 3u: put_f(v, m->res_mm); break;
-        case 4u: put_f(v, m->origin_mm[0]); break;
-        case 5u: put_f(v, m->origin_mm[1]); break;
-        case 6u: gard_co_put_u32(v, s->map_crc); break;
-        case 7u: gard_co_put_u32(v, s->map_gen); break;
-        case 8u: gard_co_put_u16(v, m->grid.used); break;
-        default: gard_co_put_u16(v, m->grid.slots); break;
-        }
-        return A_OK;
-    }
-    case 0x2310u:
-        switch (sub) {
-        case 0u: v[0] = 10u; break;
-        case 1u: gard_co_put_u16(v, s->upload.width_cells); break;
-        case 2u: gard_co_put_u16(v, s->upload.height_cells); break;
-        case 3u: put_f(v, s->upload.res_mm); break;
-        case 4u: put_f(v, s->upload.origin_mm[0]); break;
-        case 5u: put_f(v, s->upload.origin_mm[1]); break;
-        case 6u: gard_co_put_u32(v, s->upload.crc); break;
-        case 8u: gard_co_put_u32(v, s->upload.len_bytes); break;
-        case 10u: gard_co_put_u32(v, s->upload.commit_status); break;
-        default: gard_co_put_u32(v, s->upload.cap_bytes); break;
-        }
-        return A_OK;
-    case 0x2320u:
-        if (sub == 0u) { v[0] = 8u; }
-        else if (sub == 1u) { v[0] = s->edit.shape; }
-        else if (sub == 2u) { v[0] = s->edit.value; }
-        else if (sub == 8u) { gard_co_put_u32(v, s->edit.status); }
-        else { put_f(v, s->edit.p_mm[sub - 3u]); }
-        return A_OK;
-    case 0x2400u:
-    case 0x2401u:
-        if (sub == 0u) { v[0] = 2u; } else { put_f(v, (index == 0x2400u ? s->vlp_mm : s->game_mm)[sub - 1u]); }
-        return A_OK;
-    case 0x2402u:
-        if (sub == 0u) { v[0] = 1u; } else { gard_co_put_u32(v, l->rpdo_rejected); }
-        return A_OK;
-    case 0x2500u:
-    case 0x2501u:
-    case 0x2502u:
-    case 0x2504u:
-        if (sub == 0u) { v[0] = (uint8_t)highest_sub(index); }
-        else if (index == 0x2500u) { put_f(v, fw->pos_mm[sub - 1u]); }
-        else if (index == 0x2501u) { put_f(v, fw->vel_mm_s[sub - 1u]); }
-        else if (index == 0x2504u) { put_f(v, fw->desired_mm_s[sub - 1u]); }
-        else { put_f(v, fw->force_n[sub - 1u]); }
-        return A_OK;
-    case 0x2503u: v[0] = status_flags(fw); return A_OK;
-    default:
-        return GARD_SDO_ABORT_NO_OBJECT;
-    }
-}
-
-uint32_t gard_fw_od_read(void *ctx, uint16_t index, uint8_t sub, uint32_t offset, uint8_t *buf,
-                         uint32_t cap, uint32_t *len, uint32_t *total)
-{
-    gard_fw_t *fw = fw_of(ctx);
-    const gard_od_entry_t *e;
-    const uint8_t *src;
-    uint8_t v[4];
-    uint32_t code, n;
-    if (fw == NULL || buf == NULL || len == NULL || total == NULL) {
-        return GARD_SDO_ABORT_GENERAL;
-    }
-    e = find(index, sub, &code);
-    if (e == NULL) {
-        return code;
-    }
-    if (e->access == GARD_OD_WO) {
-        return GARD_SDO_ABORT_WRITE_ONLY;
-    }
-    if (e->type == GARD_OD_VSTR) {
-        src = (const uint8_t *)(index == 0x1008u ? k_name : (index == 0x1009u ? k_hw : k_sw));
-        n = (uint32_t)strlen((const char *)src);
-    } else if (index == 0x2311u) {
-        src = fw->store.upload.buf;
-        n = fw->store.upload.len_bytes;
-    } else if (index == 0x2321u) {
-        src = (const uint8_t *)fw->store.edit.poly_mm;
-        n = fw->store.edit.poly_bytes;
-    } else {
-        code = read_value(fw, index, sub, v);
-        if (code != A_OK) {
-            return code;
-        }
-        src = v;
-        n = type_size(e->type);
-    }
-    *total = n;
-    if (offset > n) {
-        return GARD_SDO_ABORT_LENGTH;
-    }
-    *len = (n - offset < cap) ? n - offset : cap;
-    if (*len != 0u && src != NULL) {
-        memcpy(buf, src + offset, *len);
+        *raw = l->history[e->sub - 1u];
+        break;
+    case GARD_OD_HOOK_MODE:
+    case GARD_OD_HOOK_MODE_SELECT: *raw = current_mode(fw); break;
+    case GARD_OD_HOOK_HOMED: *raw = gard_fw_homed(fw) ? 1u : 0u; break;
+    case GARD_OD_HOOK_STATUS_FLAGS: *raw = status_flags(fw); break;
+    case GARD_OD_HOOK_ACTIVE_MAP: *raw = active_map(fw, e->sub); break;
+    case GARD_OD_HOOK_DEVICE_SPEED: *raw = bits_of(gard_fw_device_speed_mm_s(fw)); break;
+    case GARD_OD_HOOK_DEVICE_FORCE: *raw = bits_of(gard_fw_device_force_n(fw)); break;
+    case GARD_OD_HOOK_ZONE: *raw = bits_of(field != NULL ? field->zone_mm : 0.0f); break;
+    case GARD_OD_HOOK_ZONE_METHOD: *raw = (field != NULL) ? field->method : 0u; break;
+    default: *raw = 0u; break; /* write-only commands */
     }
     return A_OK;
 }
-
-/* ---- write ---------------------------------------------------------------- */
 
 static uint32_t status_abort(gard_status_t st)
 {
@@ -541,84 +289,25 @@ static uint32_t status_abort(gard_status_t st)
     }
 }
 
-static uint32_t write_param(gard_fw_t *fw, uint8_t sub, const uint8_t *d)
-{
-    gard_fw_store_t *s = &fw->store;
-    gard_ctrl_params_t p = s->params;
-    float f = get_f(d);
-    uint32_t c = A_OK;
-    switch (sub) {
-    case 1u: c = gard_fw_check_f(f, 0.0f, false, s->limits.max_speed_mm_s); p.path_speed_mm_s = f; break;
-    case 2u:
-    case 3u:
-        c = gard_fw_check_f(f, -1000.0f, false, 1000.0f);
-        p.path_dir[sub - 2u] = f;
-        if (c == A_OK && p.path_dir[0] == 0.0f && p.path_dir[1] == 0.0f) {
-            c = GARD_SDO_ABORT_VALUE;
-        }
-        break;
-    case 4u:
-        if (d[0] > 1u) { c = GARD_SDO_ABORT_TOO_HIGH; }
-        p.path_centerline = d[0];
-        break;
-    case 5u: c = gard_fw_check_f(f, 0.01f, true, 1000.0f); p.admittance.mass_kg = f; break;
-    case 6u: c = gard_fw_check_f(f, 0.0f, false, 1.0e5f); p.admittance.damping_n_s_per_m = f; break;
-    case 7u: c = gard_fw_check_f(f, 0.0f, false, 10.0f); p.admittance.friction_mu = f; break;
-    case 8u: c = gard_fw_check_f(f, 0.0f, false, 100.0f); p.impedance.k_n_per_mm = f; break;
-    case 9u: c = gard_fw_check_f(f, 0.0f, false, 10.0f); p.impedance.c_n_s_per_mm = f; break;
-    case 10u: c = gard_fw_check_f(f, 0.0f, true, 1.0f); p.ievc.lookahead_s = f; break;
-    case 11u: c = gard_fw_check_f(f, 0.0f, false, 100.0f); p.guide_k_n_per_mm = f; break;
-    case 12u: c = gard_fw_check_f(f, 0.0f, false, 10.0f); p.guide_c_n_s_per_mm = f; break;
-    case 13u: c = gard_fw_check_f(f, 0.0f, true, 1000.0f); p.guide_lead_mm = f; break;
-    case 14u:
-    case 15u: {
-        float zone = (s->field != NULL) ? s->field->zone_mm : 0.0f;
-        uint32_t method = (s->field != NULL) ? s->field->method : 0u;
-        if (!gard_fw_configuration_state(fw) || s->upload.commit_pending) {
-            return GARD_SDO_ABORT_STATE; /* a queued commit re-initialises the map first */
-        }
-        if (sub == 14u) {
-            c = gard_fw_check_f(f, 0.0f, true, 500.0f);
-            zone = f;
-        } else {
-            c = (d[0] > 1u) ? GARD_SDO_ABORT_TOO_HIGH : A_OK;
-            method = d[0];
-        }
-        if (c != A_OK) {
-            return c;
-        }
-        return gard_fw_store_set_zone(fw, zone, method);
-    }
-    case 16u: c = gard_fw_check_f(f, 0.0f, false, s->limits.max_speed_mm_s); p.ievc.recovery_speed_mm_s = f; break;
-    default: return GARD_SDO_ABORT_NO_SUB;
-    }
-    if (c != A_OK) {
-        return c;
-    }
-    return gard_fw_store_set_params(fw, &p);
-}
-
-static uint32_t command(gard_fw_t *fw, uint8_t cmd)
+/* 0x2010 (1..5: the table's range). */
+static uint32_t command(gard_fw_t *fw, uint32_t cmd)
 {
     gard_status_t st;
     switch (cmd) {
-    case 1u: st = gard_fw_home(fw); break;
-    case 2u: st = gard_fw_halt(fw); break;
-    case 3u: st = gard_fw_tare(fw); break;
-    case 4u: st = gard_fw_reset_fault(fw); break;
-    case 5u: st = gard_fw_estop(fw); break;
-    default: return (cmd == 0u) ? GARD_SDO_ABORT_TOO_LOW : GARD_SDO_ABORT_TOO_HIGH;
+    case GARD_OD_COMMAND_HOME: st = gard_fw_home(fw); break;
+    case GARD_OD_COMMAND_HALT: st = gard_fw_halt(fw); break;
+    case GARD_OD_COMMAND_TARE: st = gard_fw_tare(fw); break;
+    case GARD_OD_COMMAND_RESET_FAULT: st = gard_fw_reset_fault(fw); break;
+    default: st = gard_fw_estop(fw); break; /* GARD_OD_COMMAND_ESTOP */
     }
     fw->store.last_cmd = (int32_t)st;
     return status_abort(st);
 }
 
-static uint32_t mode_select(gard_fw_t *fw, uint8_t mode)
+/* 0x2011 (below GARD_MODE_COUNT: the table's range); 0 halts. */
+static uint32_t mode_select(gard_fw_t *fw, uint32_t mode)
 {
     gard_status_t st;
-    if (mode >= (uint8_t)GARD_MODE_COUNT) {
-        return GARD_SDO_ABORT_TOO_HIGH;
-    }
     if (mode == 0u) {
         st = gard_fw_halt(fw);
     } else if (fw->store.ctrl == NULL) {
@@ -635,6 +324,7 @@ static uint32_t check_xy(const gard_fw_store_t *s, uint32_t ax, float v)
     return gard_fw_check_f(v, s->limits.ws_min_mm[ax], false, s->limits.ws_max_mm[ax]);
 }
 
+/* 0x2012:4: the target and speed as 0x2012:1..3 hold them. */
 static uint32_t move_go(gard_fw_t *fw)
 {
     gard_fw_store_t *s = &fw->store;
@@ -648,184 +338,107 @@ static uint32_t move_go(gard_fw_t *fw)
     return (st == GARD_ERANGE) ? GARD_SDO_ABORT_VALUE : status_abort(st);
 }
 
-uint32_t gard_fw_od_write(void *ctx, uint16_t index, uint8_t sub, uint32_t offset,
-                          const uint8_t *data, uint32_t len, uint32_t total, bool last)
+/* 0x1016:1, the PC's heartbeat: node id 0 or time 0 = off; not a node of
+ * this bus (the controller, the drives) and no reserved bits. */
+static uint32_t host_heartbeat(gard_fw_t *fw, uint32_t v)
 {
-    gard_fw_t *fw = fw_of(ctx);
-    gard_fw_link_t *l;
-    gard_fw_store_t *s;
-    const gard_od_entry_t *e;
-    uint32_t code;
+    gard_fw_link_t *l = &fw->link;
+    const uint8_t node = (uint8_t)((v >> 16) & 0xFFu);
+    if ((v & 0xFF000000u) != 0u || node > 0x7Fu ||
+        (node != 0u &&
+         (node == l->node || node == fw->can.cfg.node[0] || node == fw->can.cfg.node[1]))) {
+        return GARD_SDO_ABORT_VALUE;
+    }
+    l->host_consumer = v;
+    l->host_hb_us = fw->hal->now_us(fw->hal->ctx); /* the time runs from now */
+    l->host_missing = false;
+    return A_OK;
+}
+
+/* 0x1017: the drives consume this heartbeat (0x1016): it cannot be turned
+ * off and must stay below their consumer time (the port's configuration,
+ * so the range is this hook's). */
+static uint32_t heartbeat(gard_fw_t *fw, uint32_t v)
+{
+    const uint16_t ms = (uint16_t)v;
+    if (ms == 0u) {
+        return GARD_SDO_ABORT_TOO_LOW;
+    }
+    if (ms > 60000u ||
+        (fw->can.cfg.drive_consumer_ms != 0u && ms >= fw->can.cfg.drive_consumer_ms)) {
+        return GARD_SDO_ABORT_TOO_HIGH;
+    }
+    if (!schedule_fits(fw, ms, GARD_FW_LINK_TPDOS, 0u)) {
+        return GARD_SDO_ABORT_TOO_LOW;
+    }
+    fw->can.cfg.own_heartbeat_ms = ms;
+    return A_OK;
+}
+
+/* 0x1800..0x1804:5 (0..1000 ms: the table's range). */
+static uint32_t event_timer(gard_fw_t *fw, uint32_t k, uint32_t v)
+{
+    const uint16_t ms = (uint16_t)v;
+    if (!schedule_fits(fw, fw->can.cfg.own_heartbeat_ms, k, ms)) {
+        return GARD_SDO_ABORT_TOO_LOW; /* the bus could not carry it (gard_bus_budget.h) */
+    }
+    fw->link.event_ms[k] = ms;
+    fw->link.tpdo_next_us[k] = 0u;
+    return A_OK;
+}
+
+/* 0x2100:14 / 15: the field re-initialised with the new zone or method. */
+static uint32_t zone(gard_fw_t *fw, const gard_od_entry_t *e, uint32_t raw)
+{
+    const gard_spring_field_t *f = fw->store.field;
+    float zone_mm = (f != NULL) ? f->zone_mm : 0.0f;
+    uint32_t method = (f != NULL) ? f->method : 0u;
+    if (e->hook == GARD_OD_HOOK_ZONE) {
+        memcpy(&zone_mm, &raw, sizeof(zone_mm));
+    } else {
+        method = raw;
+    }
+    return gard_fw_store_set_zone(fw, zone_mm, method);
+}
+
+uint32_t gard_od_hook_write(gard_fw_t *fw, const gard_od_entry_t *e, uint32_t raw)
+{
     float f;
-    if (fw == NULL || fw->hal == NULL) {
-        return GARD_SDO_ABORT_GENERAL;
+    memcpy(&f, &raw, sizeof(f));
+    switch (e->hook) {
+    case GARD_OD_HOOK_HOST_HEARTBEAT: return host_heartbeat(fw, raw);
+    case GARD_OD_HOOK_HEARTBEAT: return heartbeat(fw, raw);
+    case GARD_OD_HOOK_EVENT_TIMER: return event_timer(fw, (uint32_t)e->index - 0x1800u, raw);
+    case GARD_OD_HOOK_COMMAND: return command(fw, raw);
+    case GARD_OD_HOOK_MODE_SELECT: return mode_select(fw, raw);
+    case GARD_OD_HOOK_MOVE_GO: return move_go(fw);
+    case GARD_OD_HOOK_ZONE:
+    case GARD_OD_HOOK_ZONE_METHOD: return zone(fw, e, raw);
+    case GARD_OD_HOOK_LIMIT: return gard_fw_store_set_limit(fw, e->sub, f);
+    case GARD_OD_HOOK_COMMIT: return gard_fw_store_commit(fw);
+    case GARD_OD_HOOK_EDIT: return gard_fw_store_edit(fw);
+    default: return GARD_SDO_ABORT_READ_ONLY; /* a computed value */
     }
-    l = &fw->link;
-    s = &fw->store;
-    e = find(index, sub, &code);
-    if (e == NULL) {
-        return code;
+}
+
+void gard_od_hook_domain(const gard_fw_t *fw, const gard_od_entry_t *e, const uint8_t **src,
+                         uint32_t *n)
+{
+    if (e->hook == GARD_OD_HOOK_UPLOAD_DATA) {
+        *src = fw->store.upload.buf;
+        *n = fw->store.upload.len_bytes;
+    } else { /* GARD_OD_HOOK_POLYLINE */
+        *src = (const uint8_t *)fw->store.edit.poly_mm;
+        *n = fw->store.edit.poly_bytes;
     }
-    if (e->access == GARD_OD_RO) {
-        return GARD_SDO_ABORT_READ_ONLY;
-    }
-    if (e->type == GARD_OD_DOMAIN) {
-        return (index == 0x2311u) ? gard_fw_store_upload_data(fw, offset, data, len, total, last)
-                                 : gard_fw_store_polyline(fw, offset, data, len, total, last);
-    }
-    if (data == NULL || offset != 0u || !last) {
-        return A_OK; /* fixed-size objects only see complete values */
-    }
-    if (len != type_size(e->type)) {
-        return GARD_SDO_ABORT_LENGTH;
-    }
-    f = (len == 4u) ? get_f(data) : 0.0f;
-    switch (index) {
-    case 0x1003u:
-        if (data[0] != 0u) {
-            return GARD_SDO_ABORT_VALUE;
-        }
-        l->history_n = 0u;
-        return A_OK;
-    case 0x1016u: {
-        /* the PC's heartbeat: node id 0 or time 0 = off; not a node of
-         * this bus (the controller, the drives) and no reserved bits */
-        uint32_t v = gard_co_get_u32(data);
-        uint8_t node = (uint8_t)((v >> 16) & 0xFFu);
-        if ((v & 0xFF000000u) != 0u || node > 0x7Fu ||
-            (node != 0u && (node == l->node || node == fw->can.cfg.node[0] ||
-                            node == fw->can.cfg.node[1]))) {
-            return GARD_SDO_ABORT_VALUE;
-        }
-        l->host_consumer = v;
-        l->host_hb_us = fw->hal->now_us(fw->hal->ctx); /* the time runs from now */
-        l->host_missing = false;
-        return A_OK;
-    }
-    case 0x1017u: {
-        /* the drives consume this heartbeat (0x1016): it cannot be turned
-         * off and must stay below their consumer time */
-        uint16_t ms = gard_co_get_u16(data);
-        if (ms == 0u) {
-            return GARD_SDO_ABORT_TOO_LOW;
-        }
-        if (ms > 60000u || (fw->can.cfg.drive_consumer_ms != 0u &&
-                            ms >= fw->can.cfg.drive_consumer_ms)) {
-            return GARD_SDO_ABORT_TOO_HIGH;
-        }
-        if (!schedule_fits(fw, ms, GARD_FW_LINK_TPDOS, 0u)) {
-            return GARD_SDO_ABORT_TOO_LOW;
-        }
-        fw->can.cfg.own_heartbeat_ms = ms;
-        return A_OK;
-    }
-    case 0x1800u: case 0x1801u: case 0x1802u: case 0x1803u: case 0x1804u: {
-        uint16_t ms = gard_co_get_u16(data);
-        if (ms > 1000u) {
-            return GARD_SDO_ABORT_TOO_HIGH;
-        }
-        if (!schedule_fits(fw, fw->can.cfg.own_heartbeat_ms, index - 0x1800u, ms)) {
-            return GARD_SDO_ABORT_TOO_LOW; /* the bus could not carry it (gard_bus_budget.h) */
-        }
-        l->event_ms[index - 0x1800u] = ms;
-        l->tpdo_next_us[index - 0x1800u] = 0u;
-        return A_OK;
-    }
-    case 0x2002u: /* 0 restarts a maximum, e.g. before measuring a mode on the board */
-        if (gard_co_get_u32(data) != 0u) {
-            return GARD_SDO_ABORT_VALUE;
-        }
-        if (sub == 3u) {
-            fw->max_duration_us = 0u;
-        } else {
-            fw->max_gap_us = 0u;
-        }
-        return A_OK;
-    case 0x2010u:
-        return command(fw, data[0]);
-    case 0x2011u:
-        return mode_select(fw, data[0]);
-    case 0x2012u:
-        if (sub == 4u) {
-            return (data[0] == 1u) ? move_go(fw) : GARD_SDO_ABORT_VALUE;
-        }
-        code = (sub == 3u) ? gard_fw_check_f(f, 0.0f, true, s->limits.max_speed_mm_s) : check_xy(s, sub - 1u, f);
-        if (code == A_OK) {
-            *(sub == 3u ? &s->move_speed_mm_s : &s->move_mm[sub - 1u]) = f;
-        }
-        return code;
-    case 0x2100u:
-        return write_param(fw, sub, data);
-    case 0x2200u:
-        return gard_fw_store_set_limit(fw, sub, f);
-    case 0x2310u:
-        if (s->upload.commit_pending) {
-            return GARD_SDO_ABORT_STATE; /* the queued commit still reads them */
-        }
-        switch (sub) {
-        case 1u:
-        case 2u: {
-            uint16_t v = gard_co_get_u16(data);
-            if (v == 0u) {
-                return GARD_SDO_ABORT_TOO_LOW;
-            }
-            if (v > GARD_GRID_MAX_SIDE) {
-                return GARD_SDO_ABORT_TOO_HIGH;
-            }
-            if (sub == 1u) { s->upload.width_cells = v; } else { s->upload.height_cells = v; }
-            return A_OK;
-        }
-        case 3u:
-            code = gard_fw_check_f(f, 0.0f, true, 100.0f);
-            if (code == A_OK) { s->upload.res_mm = f; }
-            return code;
-        case 4u:
-        case 5u:
-            code = gard_fw_check_f(f, -1.0e4f, false, 1.0e4f);
-            if (code == A_OK) { s->upload.origin_mm[sub - 4u] = f; }
-            return code;
-        case 6u:
-            s->upload.crc = gard_co_get_u32(data);
-            return A_OK;
-        default: /* 7 commit; not under a queued edit's paint */
-            if (s->edit.pending) {
-                return GARD_SDO_ABORT_STATE;
-            }
-            return (data[0] == 1u) ? gard_fw_store_commit(fw) : GARD_SDO_ABORT_VALUE;
-        }
-    case 0x2320u:
-        if (s->edit.pending || s->upload.commit_pending) {
-            return GARD_SDO_ABORT_STATE; /* the queued edit still reads them */
-        }
-        if (sub == 1u) {
-            if (data[0] < 1u) { return GARD_SDO_ABORT_TOO_LOW; }
-            if (data[0] > 3u) { return GARD_SDO_ABORT_TOO_HIGH; }
-            s->edit.shape = data[0];
-            return A_OK;
-        }
-        if (sub == 2u) {
-            if (data[0] > 1u) { return GARD_SDO_ABORT_TOO_HIGH; }
-            s->edit.value = data[0];
-            return A_OK;
-        }
-        if (sub == 7u) {
-            return (data[0] == 1u) ? gard_fw_store_edit(fw) : GARD_SDO_ABORT_VALUE;
-        }
-        code = gard_fw_check_f(f, -1.0e4f, false, 1.0e4f);
-        if (code == A_OK) {
-            s->edit.p_mm[sub - 3u] = f;
-        }
-        return code;
-    case 0x2400u:
-    case 0x2401u:
-        code = check_xy(s, sub - 1u, f);
-        if (code == A_OK) {
-            (index == 0x2400u ? s->vlp_mm : s->game_mm)[sub - 1u] = f;
-        }
-        return code;
-    default:
-        return GARD_SDO_ABORT_READ_ONLY;
-    }
+}
+
+uint32_t gard_od_hook_domain_write(gard_fw_t *fw, const gard_od_entry_t *e, uint32_t offset,
+                                   const uint8_t *data, uint32_t len, uint32_t total, bool last)
+{
+    return (e->hook == GARD_OD_HOOK_UPLOAD_DATA)
+               ? gard_fw_store_upload_data(fw, offset, data, len, total, last)
+               : gard_fw_store_polyline(fw, offset, data, len, total, last);
 }
 
 /* ---- frames ----------------------------------------------------------------- */
@@ -887,7 +500,7 @@ int32_t gard_fw_link_on_frame(gard_fw_t *fw, const gard_hal_can_frame_t *f, uint
         case GARD_CO_NMT_RESET_COMM:
             /* communication objects to their defaults and a boot-up message;
              * the machine goes on (a reset never moves or stops it) */
-            comm_defaults(l);
+            comm_defaults(fw);
             fw->can.cfg.own_heartbeat_ms = fw->cfg.can.own_heartbeat_ms;
             gard_sdo_server_reset(&l->sdo);
             (void)gard_fw_cia402_announce_boot(&fw->can);
@@ -913,8 +526,8 @@ int32_t gard_fw_link_on_frame(gard_fw_t *fw, const gard_hal_can_frame_t *f, uint
         }
         return 1;
     }
-    if (f->id == 0x200u + l->node || f->id == 0x300u + l->node) {
-        rpdo(fw, f, f->id == 0x200u + l->node);
+    if (f->id == l->rpdo_cob[0] || f->id == l->rpdo_cob[1]) {
+        rpdo(fw, f, f->id == l->rpdo_cob[0]);
         return 1;
     }
     return 0;
@@ -922,8 +535,9 @@ int32_t gard_fw_link_on_frame(gard_fw_t *fw, const gard_hal_can_frame_t *f, uint
 
 static void tpdo(const gard_fw_t *fw, uint32_t k, gard_hal_can_frame_t *f)
 {
+    const uint32_t cob = fw->link.tpdo_cob[k];
     memset(f, 0, sizeof(*f));
-    f->id = k_tpdo_cob[k];
+    f->id = cob;
     f->dlc = 8u;
     switch (k) {
     case 0u: put_f(&f->data[0], fw->pos_mm[0]); put_f(&f->data[4], fw->pos_mm[1]); break;

@@ -55,10 +55,6 @@ void gard_fw_store_init(gard_fw_t *fw)
         s->vlp_mm[i] = s->limits.ws_min_mm[i];
         s->game_mm[i] = s->limits.ws_min_mm[i];
     }
-    s->move_speed_mm_s = 20.0f;
-    s->upload.res_mm = 0.25f;
-    s->edit.shape = 1u;
-    s->edit.value = 1u;
 }
 
 gard_status_t gard_fw_attach_core(gard_fw_t *fw, gard_ctrl_t *ctrl, gard_map_t *map,
@@ -179,62 +175,36 @@ uint32_t gard_fw_store_set_limit(gard_fw_t *fw, uint8_t sub, float f)
 {
     gard_fw_store_t *s = &fw->store;
     gard_ctrl_params_t p = s->params;
+    const uint32_t ax = (sub - 1u) & 1u; /* 3, 5: x; 4, 6: y */
     uint32_t c;
-    uint32_t ax = (sub - 3u) & 1u;
-    if (!gard_fw_configuration_state(fw)) {
-        return GARD_SDO_ABORT_STATE;
+    if (sub == 2u) { /* the supervisor's force limit, not a controller parameter */
+        s->limits.max_force_n = f;
+        fw->safety.cfg.force_limit_n[0] = f;
+        fw->safety.cfg.force_limit_n[1] = f;
+        return A_OK;
     }
-    switch (sub) {
-    case 1u:
-        c = gard_fw_check_f(f, 0.0f, true, gard_fw_device_speed_mm_s(fw));
-        if (c != A_OK) {
-            return c;
-        }
+    if (sub == 1u) {
         p.v_max_mm_s = f;
         p.path_speed_mm_s = minf(p.path_speed_mm_s, f);
         p.ievc.recovery_speed_mm_s = minf(p.ievc.recovery_speed_mm_s, f);
-        c = gard_fw_store_set_params(fw, &p);
-        if (c == A_OK) {
-            s->limits.max_speed_mm_s = f;
-            s->move_speed_mm_s = minf(s->move_speed_mm_s, f);
-        }
-        return c;
-    case 2u:
-        c = gard_fw_check_f(f, 0.0f, true, gard_fw_device_force_n(fw));
-        if (c == A_OK) {
-            s->limits.max_force_n = f;
-            fw->safety.cfg.force_limit_n[0] = f;
-            fw->safety.cfg.force_limit_n[1] = f;
-        }
-        return c;
-    case 3u:
-    case 4u:
-        c = gard_fw_check_f(f, fw->cfg.safety.soft_min_mm[ax], false, s->limits.ws_max_mm[ax] - 10.0f);
-        if (c != A_OK) {
-            return c;
-        }
+    } else if (sub <= 4u) {
         p.workspace_min_mm[ax] = f;
-        c = gard_fw_store_set_params(fw, &p);
-        if (c == A_OK) {
-            s->limits.ws_min_mm[ax] = f;
-        }
-        return c;
-    case 5u:
-    case 6u:
-        ax = (sub - 5u) & 1u;
-        c = gard_fw_check_f(f, s->limits.ws_min_mm[ax] + 10.0f, false, fw->cfg.safety.soft_max_mm[ax]);
-        if (c != A_OK) {
-            return c;
-        }
+    } else {
         p.workspace_max_mm[ax] = f;
-        c = gard_fw_store_set_params(fw, &p);
-        if (c == A_OK) {
-            s->limits.ws_max_mm[ax] = f;
-        }
-        return c;
-    default:
-        return GARD_SDO_ABORT_NO_SUB;
     }
+    c = gard_fw_store_set_params(fw, &p);
+    if (c != A_OK) {
+        return c;
+    }
+    if (sub == 1u) {
+        s->limits.max_speed_mm_s = f;
+        s->move_speed_mm_s = minf(s->move_speed_mm_s, f);
+    } else if (sub <= 4u) {
+        s->limits.ws_min_mm[ax] = f;
+    } else {
+        s->limits.ws_max_mm[ax] = f;
+    }
+    return A_OK;
 }
 
 /* The upload's geometry against the buffers: cheap, so a staged commit is
@@ -550,52 +520,46 @@ uint32_t gard_fw_store_edit(gard_fw_t *fw)
     return map_edit_apply(fw);
 }
 
+/* 0x2311: the upload's bytes into the staging buffer. The engine has
+ * refused it while a queued commit reads the buffer (lock "commit"). */
 uint32_t gard_fw_store_upload_data(gard_fw_t *fw, uint32_t offset, const uint8_t *data,
                                    uint32_t len, uint32_t total, bool last)
 {
-    gard_fw_store_t *s = &fw->store;
-    {
-        if (s->upload.commit_pending) {
-            return GARD_SDO_ABORT_STATE; /* the queued commit reads the buffer */
-        }
-        if (data == NULL && !last) { /* open */
-            if (s->upload.buf == NULL || total > s->upload.cap_bytes) {
-                s->upload.len_bytes = 0u;
-                return GARD_SDO_ABORT_NO_MEMORY;
-            }
-            s->upload.len_bytes = 0u;
-            s->upload.open = true;
-            s->upload.committed = false;
-            return A_OK;
-        }
-        if (data == NULL) { /* the transfer died */
-            s->upload.len_bytes = 0u;
-            s->upload.open = false;
-            return A_OK;
-        }
-        if (!s->upload.open || offset > s->upload.cap_bytes || len > s->upload.cap_bytes - offset) {
-            s->upload.len_bytes = 0u;
-            s->upload.open = false;
+    gard_fw_upload_t *u = &fw->store.upload;
+    if (data == NULL && !last) { /* open */
+        if (u->buf == NULL || total > u->cap_bytes) {
+            u->len_bytes = 0u;
             return GARD_SDO_ABORT_NO_MEMORY;
         }
-        memcpy(s->upload.buf + offset, data, len);
-        if (last) {
-            s->upload.len_bytes = offset + len;
-            s->upload.open = false;
-            (void)total;
-        }
+        u->len_bytes = 0u;
+        u->open = true;
+        u->committed = false;
         return A_OK;
     }
+    if (data == NULL) { /* the transfer died */
+        u->len_bytes = 0u;
+        u->open = false;
+        return A_OK;
+    }
+    if (!u->open || offset > u->cap_bytes || len > u->cap_bytes - offset) {
+        u->len_bytes = 0u;
+        u->open = false;
+        return GARD_SDO_ABORT_NO_MEMORY;
+    }
+    memcpy(u->buf + offset, data, len);
+    if (last) {
+        u->len_bytes = offset + len; /* the SDO server has checked it against total */
+        u->open = false;
+    }
+    return A_OK;
 }
 
-/* 0x2321: the polyline's points, finite floats, 1..GARD_FW_POLY_MAX of them. */
+/* 0x2321: the polyline's points, finite floats, 1..GARD_FW_POLY_MAX of them.
+ * The engine has refused it while a queued edit reads them (lock "edit"). */
 uint32_t gard_fw_store_polyline(gard_fw_t *fw, uint32_t offset, const uint8_t *data,
                                 uint32_t len, uint32_t total, bool last)
 {
     gard_fw_store_t *s = &fw->store;
-    if (s->edit.pending) {
-        return GARD_SDO_ABORT_STATE; /* the queued edit still reads them */
-    }
     if (data == NULL && !last) {
         if (total < 8u || total > sizeof(s->edit.poly_mm) || (total % 8u) != 0u) {
             return GARD_SDO_ABORT_LENGTH;

@@ -1072,6 +1072,49 @@ static void test_emcy_tpdo_rpdo(void)
     }
 }
 
+/* Every TPDO frame (built by hand in the link, for the tick's cost) is what
+ * the dictionary says it is: its COB-ID is 0x1800+k:1 and its bytes are
+ * the entries 0x1A00+k maps, each read over the SDO callbacks, in order. */
+static void test_tpdos_are_their_mapping(void)
+{
+    int seen = 0;
+    setup_ready();
+    for (int t = 0; t < 20 && seen < 5; t++) {
+        fake_tx_clear(&F);
+        tick();
+        seen = 0;
+        for (uint16_t k = 0u; k < 5u; k++) {
+            uint32_t cob = 0u, n = 0u;
+            int j;
+            CHECK_EQ(rd((uint16_t)(0x1800u + k), 1u, &cob), 0u);
+            for (j = 0; j < F.tx_n && F.tx[j].id != cob; j++) {
+            }
+            if (j == F.tx_n) {
+                continue; /* not this tick */
+            }
+            seen++;
+            CHECK_EQ(rd((uint16_t)(0x1A00u + k), 0u, &n), 0u);
+            uint8_t want[8] = {0u};
+            uint32_t at = 0u;
+            for (uint8_t m = 1u; m <= (uint8_t)n; m++) {
+                uint32_t map = 0u, len = 0u, total = 0u;
+                uint8_t buf[4];
+                CHECK_EQ(rd((uint16_t)(0x1A00u + k), m, &map), 0u);
+                CHECK_EQ(gard_fw_od_read(&FW, (uint16_t)(map >> 16), (uint8_t)(map >> 8), 0u, buf,
+                                         sizeof(buf), &len, &total), 0u);
+                CHECK_EQ(len * 8u, map & 0xFFu);
+                CHECK(at + len <= 8u);
+                memcpy(&want[at], buf, len);
+                at += len;
+            }
+            CHECK_EQ(F.tx[j].dlc, 8u);
+            CHECK_EQ(at, 8u);
+            CHECK(memcmp(F.tx[j].data, want, 8u) == 0);
+        }
+    }
+    CHECK_EQ(seen, 5);
+}
+
 /* The PC's heartbeat (0x1016:1 = node 0x7F, 500 ms) through the receive
  * path of the tick. */
 static void pc_heartbeat(void)
@@ -1501,6 +1544,7 @@ int main(void)
     RUN(test_limits_state_rules);
     RUN(test_map_edit_runtime);
     RUN(test_emcy_tpdo_rpdo);
+    RUN(test_tpdos_are_their_mapping);
     RUN(test_host_heartbeat_consumer);
     RUN(test_strict_transfers);
     RUN(test_bus_budget);
