@@ -12,7 +12,8 @@
  * owns the queued map work; the members shared by both are volatile and
  * the hand-over is described at each.
  *
- * Memory: in gard_fw_t (about 1.1 KB with the 64-point polyline buffer),
+ * Memory: in gard_fw_t (with the 64-point polyline buffer; the figure:
+ * docs/firmware.md, "Memory map"),
  * plus the caller's map, field, scratch and upload buffer.
  */
 #ifndef GARD_STORE_H
