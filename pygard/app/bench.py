@@ -39,6 +39,7 @@ def run(quick: bool = False) -> dict:
     from playwright.sync_api import sync_playwright
 
     from .cli import ServerThread, build
+    from .trace import GcPauses, StageTrace, stage_stats
 
     seconds = 3.0 if quick else 10.0
     clicks = 10 if quick else 30
@@ -65,16 +66,30 @@ def run(quick: bool = False) -> dict:
         pat.goto(f"{srv.url}/patient?token={access.patient}")
         pat.wait_for_function("window.gard && window.gard.telemetry && window.gard.telemetry.game", timeout=30000)
         time.sleep(1.0)  # past the page's first frames
+        service.trace = StageTrace()
         pat.evaluate("(() => { const s = window.gard.link.stats; s.messages = 0; s.firstMs = null; "
-                     "s.latencyMs = []; s.frames = 0; s.framesSinceMs = performance.timeOrigin + performance.now(); })()")
-        time.sleep(seconds)
+                     "s.latencyMs = []; s.arrivals = []; s.frames = 0; s.frameWorkMs = []; "
+                     "s.framesSinceMs = performance.timeOrigin + performance.now(); "
+                     # the page's main thread busy for > 50 ms (a message waits behind such a task)
+                     "s.longTasksMs = []; new PerformanceObserver((l) => { for (const e of l.getEntries()) "
+                     "s.longTasksMs.push(e.duration); }).observe({type: 'longtask'}); })()")
+        superseded0 = sum(c.superseded for c in service.clients)
+        with GcPauses() as gcp:
+            time.sleep(seconds)
         st = pat.evaluate("(() => { const s = window.gard.link.stats; const now = performance.timeOrigin + "
                           "performance.now(); return {messages: s.messages, first: s.firstMs, last: s.lastMs, "
-                          "latency: s.latencyMs, frames: s.frames, span: now - s.framesSinceMs}; })()")
+                          "latency: s.latencyMs, arrivals: s.arrivals, frames: s.frames, "
+                          "frameWork: s.frameWorkMs, longTasks: s.longTasksMs, "
+                          "span: now - s.framesSinceMs}; })()")
+        superseded = sum(c.superseded for c in service.clients) - superseded0
         b.close()
+    stages = stage_stats(service.trace, st["arrivals"], service.link.period_s)
     span_s = (st["last"] - st["first"]) / 1000 if st["first"] is not None and st["messages"] > 1 else float("nan")
     return {"available": True, "seconds": seconds, "device": "emulated, 1x real time",
             "telemetry_period_s": service.link.period_s,
             "messages_per_s": round((st["messages"] - 1) / span_s, 1) if span_s == span_s else 0.0,
             "latency_ms": _pct(st["latency"]), "click_round_trip_ms": _pct(rtt),
-            "frame_rate_hz": round(st["frames"] / (st["span"] / 1000), 1)}
+            "frame_rate_hz": round(st["frames"] / (st["span"] / 1000), 1),
+            "latency_stages": stages, "gc_pauses_ms": _pct(gcp.pauses_ms),
+            "sets_superseded": superseded, "frame_work_ms": _pct(st["frameWork"]),
+            "page_long_tasks_ms": _pct(st["longTasks"])}

@@ -37,9 +37,12 @@ from ..metrics import METRIC_INFO
 from .library import Grid, LibraryMap, stored
 from .telemetry import Sample
 
-# The metrics the console's trial tables show (the reports show them all).
-SHOWN_METRICS = ("movement_time_s", "peak_speed_mm_s", "path_length_ratio", "sparc", "ldlj",
-                 "tracking_error_mm", "mean_force_n")
+# The metrics the console's trial tables show (the reports show them all),
+# each with the table's short heading (the metric's full label is its
+# tooltip): a session's table of 17 columns must fit a 1024 px window.
+SHOWN_METRICS = {"movement_time_s": "movement time", "peak_speed_mm_s": "peak speed",
+                 "path_length_ratio": "path ratio", "sparc": "SPARC", "ldlj": "LDLJ",
+                 "tracking_error_mm": "tracking error", "mean_force_n": "mean force"}
 assert set(SHOWN_METRICS) <= set(METRIC_INFO)
 
 
@@ -290,8 +293,8 @@ class Records:
                             "limb": p.affected_limb},
                 "sessions": sessions, "prescriptions": rxs, "maps": maps,
                 "open_session": None if self.session is None or self.session.patient_id != p.id else self.session.id,
-                "shown_metrics": [{"name": n, "label": METRIC_INFO[n].label, "unit": METRIC_INFO[n].unit}
-                                  for n in SHOWN_METRICS]}
+                "shown_metrics": [{"name": n, "label": METRIC_INFO[n].label, "short": short,
+                                   "unit": METRIC_INFO[n].unit} for n, short in SHOWN_METRICS.items()]}
 
     async def history(self, patient_id: Optional[str] = None) -> dict:
         """The patient's sessions with their trials and metrics, plans and maps."""

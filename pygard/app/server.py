@@ -162,7 +162,7 @@ def create_app(service: AppService, access: Access) -> Starlette:
             await ws.close(code=1008)   # policy violation: no token for this role, or a foreign page
             return
         await ws.accept()
-        client = Client(role, ws.send_text)
+        client = Client(role, ws.send_text, on_sent=service.telemetry_sent)
         service.add_client(client)
         pump = asyncio.create_task(client.pump())
         tasks: set = set()

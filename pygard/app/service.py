@@ -16,6 +16,7 @@ from __future__ import annotations
 import asyncio
 import contextlib
 import dataclasses
+import gc
 import json
 import math
 import time
@@ -35,12 +36,20 @@ from .link import DeviceLink
 from .modes import CONFIG_ONLY, MODE_ASSISTANCE, MODE_PARAMS, PARAM_FORM
 from .records import Records, TrialRun
 from .telemetry import Sample
+from .trace import StageTrace
 
 PATIENT_COMMANDS = {"alive", "hand", "hand_release", "pause", "resume", "status"}
 PRESENCE_TIMEOUT_S = 1.0     # no live page for this long while running: halt
-PAGE_ALIVE_EVERY = 10        # a page answers every 10th telemetry message (see static/js/link.js)
-IN_FLIGHT = 3 * PAGE_ALIVE_EVERY  # telemetry messages sent and not yet answered: a slow page
-                                  # gets the latest sets, not a growing backlog in the socket
+# A page answers every PAGE_ALIVE_EVERY-th telemetry message with how many it
+# has (its presence, and the server's flow control; the page reads the number
+# from the status message). At most IN_FLIGHT sets are sent and not yet
+# answered: a page that falls behind (a starved browser) would otherwise hold
+# a backlog in the socket, each set older than the last (30 in flight were
+# 300 ms of it, the p99 latency measured on a loaded machine: docs/app.md). 5
+# is 50 ms at 100 Hz, the latency the issue allows; the window still passes
+# 100 sets/s while the page answers within 30 ms.
+PAGE_ALIVE_EVERY = 2
+IN_FLIGHT = 5
 ROM_MIN_STEP_MM = 1.0
 ROM_START_MARGIN_MM = 10.0   # a ROM recording starts at least this far inside the workspace
 
@@ -74,12 +83,18 @@ class CommandError(GardError):
 class Client:
     """One connected page."""
 
-    def __init__(self, role: str, send):
+    def __init__(self, role: str, send, on_sent=None):
         self.role = role
         self.send = send                     # async fn(str)
+        self.on_sent = on_sent               # fn(seq) after a telemetry message went out (the stage trace)
         self.last_alive = time.monotonic()
         self.control: asyncio.Queue = asyncio.Queue()
-        self.telemetry: deque = deque(maxlen=16)   # a slow page gets the latest, never a backlog
+        # the newest telemetry set not yet sent, (seq, text): a newer one
+        # replaces it, so what goes out when the window opens is the latest
+        # set, never a backlog (the page only draws the newest; the trial's
+        # rows are recorded on the server from every set)
+        self.telemetry: Optional[tuple] = None
+        self.superseded = 0   # sets replaced before they could be sent (the page was behind)
         self.wake = asyncio.Event()
         self.sent = 0
         self.received = 0     # telemetry messages the page says it has
@@ -90,8 +105,14 @@ class Client:
             self.received = n
             self.wake.set()
 
-    def push(self, text: str, telemetry: bool = False) -> None:
-        (self.telemetry.append if telemetry else self.control.put_nowait)(text)
+    def push(self, text: str, telemetry: Optional[int] = None) -> None:
+        """Queue a message; ``telemetry`` is the set's ``seq`` for a telemetry message."""
+        if telemetry is None:
+            self.control.put_nowait(text)
+        else:
+            if self.telemetry is not None:
+                self.superseded += 1
+            self.telemetry = (telemetry, text)
         self.wake.set()
 
     async def pump(self) -> None:
@@ -101,9 +122,12 @@ class Client:
             self.wake.clear()
             while not self.control.empty():
                 await self.send(self.control.get_nowait())
-            while self.telemetry and self.sent - self.received < IN_FLIGHT:
-                await self.send(self.telemetry.popleft())
+            if self.telemetry is not None and self.sent - self.received < IN_FLIGHT:
+                (seq, text), self.telemetry = self.telemetry, None
+                await self.send(text)
                 self.sent += 1
+                if self.on_sent is not None:
+                    self.on_sent(seq)
 
 
 @dataclasses.dataclass
@@ -172,6 +196,7 @@ class AppService:
         self.presence_timeout_s = PRESENCE_TIMEOUT_S  # the browser tests give a loaded machine's pages longer
         self._refresh_pending = False
         self._watch_task = None
+        self.trace: Optional[StageTrace] = None       # gard bench's latency stages (trace.py), else off
 
     # -- life cycle -------------------------------------------------------------------
     async def start(self) -> None:
@@ -191,6 +216,11 @@ class AppService:
                 self.note(f"--patient {self.first_patient}: {e}")
         await self.refresh()
         self._watch_task = asyncio.create_task(self._watch_presence())
+        # what is alive now (the firmware's and the client's tables, the
+        # store, numpy, Starlette) lives as long as the server: keep it out of
+        # the collector's full passes, which otherwise stop every thread for
+        # up to 15 ms (measured by gard bench, gc_pauses_ms)
+        gc.freeze()
 
     async def stop(self) -> None:
         if self._watch_task:
@@ -310,6 +340,7 @@ class AppService:
                     "view": run.setup.view, "score": run.score, "result": run.result}
         return json.dumps({
             "type": "status", "words": self.state_words(), "device": self.status, "emulated": self.link.emulated,
+            "alive_every": PAGE_ALIVE_EVERY,
             "map": {"name": self.current.name if self.current else None,
                     "kind": self.current.kind if self.current else None, "version": self.map_version,
                     "path": None if self.path is None else self.path.name},
@@ -359,7 +390,7 @@ class AppService:
         self.clients.discard(c)
         self._check_presence()
 
-    def broadcast(self, text: str, telemetry: bool = False) -> None:
+    def broadcast(self, text: str, telemetry: Optional[int] = None) -> None:
         for c in list(self.clients):
             c.push(text, telemetry)
 
@@ -398,9 +429,16 @@ class AppService:
     def _on_sample_threadsafe(self, s: Sample) -> None:
         loop = self.loop
         if loop is not None and not loop.is_closed():
+            if self.trace is not None:
+                self.trace.tapped(s.seq, s.wall_s)
             loop.call_soon_threadsafe(self._on_sample, s)
 
+    def telemetry_sent(self, seq: int) -> None:
+        if self.trace is not None:
+            self.trace.sent(seq)
+
     def _on_sample(self, s: Sample) -> None:
+        trace = None if self.trace is None else self.trace.row(s.seq)
         prev = self.latest
         self.latest = s
         if prev is None or (prev.state, prev.mode, prev.fault) != (s.state, s.mode, s.fault):
@@ -433,7 +471,10 @@ class AppService:
         msg["type"] = "t"
         msg["hand"] = None if hand is None else {"pointer": hand.pointer_mm, "force_n": hand.last_force_n}
         msg["game"] = game
-        self.broadcast(json.dumps(msg), telemetry=True)
+        text = json.dumps(msg)
+        if trace is not None:
+            trace.append(time.time())
+        self.broadcast(text, telemetry=s.seq)
 
     # -- games -----------------------------------------------------------------------------------
     def _trial_event(self, run, e: dict) -> None:

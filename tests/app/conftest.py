@@ -6,9 +6,7 @@ from pathlib import Path
 
 import pytest
 
-CHROMIUM = "/usr/bin/chromium"
-CHROMIUM_ARGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
-                 "--disable-background-networking", "--disable-component-update", "--disable-sync"]
+from pygard.app.bench import CHROMIUM, CHROMIUM_ARGS   # the browser the bench measures in
 SHOTS = Path(__file__).resolve().parents[2] / "out" / "app"
 # A page that has not answered for this long halts the device (service.PRESENCE_TIMEOUT_S, 1 s, in
 # use). The test browser renders in software on 2 cores shared with other builds, where a page's

@@ -26,6 +26,7 @@ class Console:
 
     def __init__(self, ws):
         self.ws, self.n, self.telemetry, self.seen = ws, 0, 0, []
+        self.every = 1   # until the status message says (alive_every)
 
     def pump_until(self, pred, timeout_s=60.0):
         t_end = time.monotonic() + timeout_s
@@ -33,9 +34,11 @@ class Console:
             m = json.loads(self.ws.receive_text())
             if m["type"] == "t":
                 self.telemetry += 1
-                if self.telemetry % 10 == 0:
+                if self.telemetry % self.every == 0:
                     self.ws.send_text(json.dumps({"cmd": "alive", "args": {"n": self.telemetry}}))
             else:
+                if m["type"] == "status":
+                    self.every = m["alive_every"]
                 self.seen.append(m)
             if pred(m):
                 return m

@@ -244,7 +244,7 @@ link.on("t", (t) => {
 });
 
 function frame() {
-  link.countFrame();
+  const t0 = performance.now();
   const t = last, g = status && status.game;
   if (t) {
     $("rx").textContent = t.pos_mm[0].toFixed(1); $("ry").textContent = t.pos_mm[1].toFixed(1);
@@ -252,6 +252,7 @@ function frame() {
     if (t.game) $("score").textContent = t.game.score;
   }
   view.draw(t, t && t.game, g && g.view, g && g.name);
+  link.countFrame(performance.now() - t0);
   requestAnimationFrame(frame);
 }
 requestAnimationFrame(frame);

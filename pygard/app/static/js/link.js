@@ -1,7 +1,5 @@
 // The page's WebSocket to the app: telemetry in, commands out (with acks),
 // presence answers, and the figures `gard bench` reads (window.gard.stats).
-export const ALIVE_EVERY = 10;   // as PAGE_ALIVE_EVERY in pygard/app/service.py
-
 export function params() {
   const q = new URLSearchParams(location.search);
   return { token: q.get("token") || "" };
@@ -18,7 +16,8 @@ export class Link {
     this.nextId = 1;
     this.open = false;
     this.received = 0;
-    this.stats = { messages: 0, firstMs: null, lastMs: null, latencyMs: [], rttMs: [], frames: 0,
+    this.aliveEvery = 1;   // until the server's status says (alive_every: service.PAGE_ALIVE_EVERY)
+    this.stats = { messages: 0, firstMs: null, lastMs: null, latencyMs: [], arrivals: [], rttMs: [], frames: 0, frameWorkMs: [],
                    framesSinceMs: nowMs() };
     this.connect();
   }
@@ -45,11 +44,16 @@ export class Link {
       this.received += 1;
       if (s.firstMs === null) s.firstMs = t;
       s.lastMs = t;
-      if (s.latencyMs.length < 60000) s.latencyMs.push(t - msg.wall_s * 1000);
+      if (s.latencyMs.length < 60000) {
+        s.latencyMs.push(t - msg.wall_s * 1000);
+        s.arrivals.push([msg.seq, t]);   // joined with the server's stage times by gard bench (trace.py)
+      }
       // presence: answered from the message handler, which a background tab
       // still runs (its timers are throttled)
       // (and tell how many arrived: the server keeps at most a few in flight)
-      if (this.received % ALIVE_EVERY === 0) this.send({ cmd: "alive", args: { n: this.received } });
+      if (this.received % this.aliveEvery === 0) this.send({ cmd: "alive", args: { n: this.received } });
+    } else if (msg.type === "status" && msg.alive_every) {
+      this.aliveEvery = msg.alive_every;
     } else if (msg.type === "ack" && this.pending.has(msg.id)) {
       const p = this.pending.get(msg.id);
       this.pending.delete(msg.id);
@@ -71,5 +75,10 @@ export class Link {
   }
   // Fire and forget (pointer moves): no ack.
   tell(cmd, args = {}) { this.send({ cmd, args }); }
-  countFrame() { this.stats.frames += 1; }
+  // one animation frame drawn, and how long its work took (gard bench: the page's main thread)
+  countFrame(workMs) {
+    const s = this.stats;
+    s.frames += 1;
+    if (s.frameWorkMs.length < 60000) s.frameWorkMs.push(workMs);
+  }
 }

@@ -47,12 +47,17 @@ link.on("map", (m) => loadMap(m.version));
 link.on("close", () => { $("message").textContent = "Connecting…"; });
 link.on("t", (t) => { last = t; });
 
+// a text written only when it changes: writing the same text every frame
+// would relayout and repaint the page each frame
+function setText(el, v) { const s = String(v); if (el.textContent !== s) el.textContent = s; }
+
 function frame() {
-  link.countFrame();
+  const t0 = performance.now();
   const t = last, g = status && status.game;
-  if (t && t.game) $("score").textContent = t.game.score;
+  if (t && t.game) setText($("score"), t.game.score);
   view.focus = g ? gameFocus(g.name, g.view || {}, t && t.game) : null;
   view.draw(t, t && t.game, g && g.view, g && g.name);
+  link.countFrame(performance.now() - t0);
   requestAnimationFrame(frame);
 }
 requestAnimationFrame(frame);

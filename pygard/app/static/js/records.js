@@ -17,6 +17,8 @@ export function fmt(v, unit = "") {
   const s = a >= 1000 ? v.toFixed(0) : a >= 0.01 || a === 0 ? String(Number(v.toPrecision(3))) : v.toExponential(2);
   return unit ? `${s} ${unit}` : s;
 }
+// "shape:lemniscate" -> "shape:", <wbr>, "lemniscate": a reference wraps after its kind first
+const breakAfterColon = (ref) => ref.split(/(?<=:)/).flatMap((part, i) => (i ? [document.createElement("wbr"), part] : [part]));
 const when = (iso) => (iso ? iso.slice(0, 16).replace("T", " ") : "—");
 
 // "a=1, b=true, c=text" -> {a: 1, b: true, c: "text"}; the server checks names and values
@@ -184,25 +186,29 @@ export class Records {
 
   drawSessions(h) {
     const mets = h.shown_metrics;
-    const head = ["#", "activity", "mode", "map", "duration", "score", "success", "attempts", "assistance", "end",
-      ...mets.map((m) => (m.unit ? `${m.label} (${m.unit})` : m.label))];
+    // [heading, tooltip]: a metric's short heading, its full label on hover
+    const head = [...["#", "activity", "mode", "map", "duration", "score", "success", "attempts", "assistance", "end"]
+      .map((c) => [c, ""]), ...mets.map((m) => [m.unit ? `${m.short} (${m.unit})` : m.short, m.label])];
     this.$("sessions").replaceChildren(...(h.sessions.length ? [...h.sessions].reverse().map((s) => {
       const cap = el("caption", {},
         `Session ${s.id} · ${when(s.started)} · ${s.device}` + (s.prescription ? ` · plan ${s.prescription}` : "") +
         ` · ${s.ended ? "ended " + when(s.ended) : "open"} · `,
         el("a", { href: this.url(`session/${s.id}.html`), target: "_blank", textContent: "Session report" }),
         el("a", { href: this.url(`session/${s.id}.pdf`), download: "", textContent: "PDF" }));
+      // words wrap, a map's reference anywhere (class "ref"), numbers never (class "num")
       const rows = s.trials.map((t, i) => el("tr", { dataset: { trial: t.id } },
-        ...[String(i + 1), t.activity.replace("_", " "), t.mode.replace("_", " "), t.map_ref || "workspace",
-          fmt(t.duration_s, "s"), fmt(t.score), t.success === null ? "—" : t.success ? "yes" : "no",
-          t.attempts[1] ? `${t.attempts[0]}/${t.attempts[1]}` : "—", fmt(t.assistance_level),
-          t.end_reason || "recording"].map((c) => el("td", { textContent: c })),
+        ...[String(i + 1), t.activity.replace("_", " "), t.mode.replace("_", " ")].map((c) => el("td", { textContent: c })),
+        el("td", { className: "ref" }, ...breakAfterColon(t.map_ref || "workspace")),
+        ...[fmt(t.duration_s, "s"), fmt(t.score), t.success === null ? "—" : t.success ? "yes" : "no",
+          t.attempts[1] ? `${t.attempts[0]}/${t.attempts[1]}` : "—", fmt(t.assistance_level)]
+          .map((c) => el("td", { className: "num", textContent: c })),
+        el("td", { textContent: t.end_reason || "recording" }),
         ...mets.map((m) => {
           const v = t.metrics[m.name];
-          return el("td", { textContent: v ? fmt(v.value) : "—", title: v && v.reason ? v.reason : "" });
+          return el("td", { className: "num", textContent: v ? fmt(v.value) : "—", title: v && v.reason ? v.reason : "" });
         })));
       return el("table", { ariaLabel: `Session ${s.id}` }, cap,
-        el("thead", {}, el("tr", {}, ...head.map((c) => el("th", { scope: "col", textContent: c })))),
+        el("thead", {}, el("tr", {}, ...head.map(([c, full]) => el("th", { scope: "col", textContent: c, title: full })))),
         el("tbody", {}, ...(rows.length ? rows : [el("tr", {}, el("td", { colSpan: head.length, textContent: "no trial yet" }))])));
     }) : [el("p", { className: "hint", textContent: "no session yet" })]));
   }

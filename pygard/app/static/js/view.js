@@ -4,7 +4,10 @@
 export class WorldView {
   constructor(canvas, { theme = "console" } = {}) {
     this.canvas = canvas;
-    this.ctx = canvas.getContext("2d");
+    // opaque: every frame paints the whole background, and the compositor
+    // need not blend the canvas with the page (software compositing costs
+    // the browser most of its time per frame, docs/app.md)
+    this.ctx = canvas.getContext("2d", { alpha: false });
     this.extent = [0, 650, 0, 550];   // x0, x1, y0, y1 mm
     this.focus = null;                // [x0, x1, y0, y1] to zoom on (the game's field)
     this.mapImage = null;
