@@ -45,11 +45,12 @@ PRESENCE_TIMEOUT_S = 1.0     # no live page for this long while running: halt
 # from the status message). At most IN_FLIGHT sets are sent and not yet
 # answered: a page that falls behind (a starved browser) would otherwise hold
 # a backlog in the socket, each set older than the last (30 in flight were
-# 300 ms of it, the p99 latency measured on a loaded machine: docs/app.md). 5
-# is 50 ms at 100 Hz, the latency the issue allows; the window still passes
-# 100 sets/s while the page answers within 30 ms.
+# 300 ms of it, the p99 latency measured on a loaded machine: docs/app.md).
+# 10 is 100 ms at 100 Hz: a window of 5 (50 ms) cut a starved page (its
+# answers 60 ms late) to 35-43 sets/s, under the 50 the issue asks, while the
+# page's own stalls, not the window, set its latency (docs/performance.md).
 PAGE_ALIVE_EVERY = 2
-IN_FLIGHT = 5
+IN_FLIGHT = 10
 ROM_MIN_STEP_MM = 1.0
 ROM_START_MARGIN_MM = 10.0   # a ROM recording starts at least this far inside the workspace
 
