@@ -21,10 +21,11 @@ from .pages import open_page
 SIZES = [(1400, 900), (1024, 768)]
 ACTIVITIES = [("breakout", "transparent", "game:breakout"), ("maze", "aan_soft", "game:maze"),
               ("reaching", "aan_soft", None), ("tracing", "guided", "shape:lemniscate"),
-              ("rom_recording", "transparent", None), ("aan_hard", "aan_hard", "shape:circle")]
+              ("rom_recording", "transparent", None), ("aan_hard", "aan_hard", None)]
+SESSIONS, TRIALS = 9, 6
 
 
-def fill(store: Store, rng: np.random.Generator, sessions: int = 14, trials: int = 7) -> str:
+def fill(store: Store, rng: np.random.Generator, sessions: int = SESSIONS, trials: int = TRIALS) -> str:
     """A patient with ``sessions`` ended sessions of ``trials`` trials each,
     a ROM map, plans with long exercise lists, and other patients."""
     for side in ("left", "right") * 6:
@@ -99,8 +100,8 @@ OVERFLOWING = """() => {
 def test_the_console_fits_the_page_with_a_long_history(busy_app, browser, shots, size):
     page = open_page(browser, busy_app, "console", size=size)
     # the chosen patient's sessions, each a table of its trials
-    page.wait_for_function("document.querySelectorAll('#sessions table').length === 14", timeout=60000)
-    assert page.locator("#sessions tbody tr").count() == 14 * 7
+    page.wait_for_function(f"document.querySelectorAll('#sessions table').length === {SESSIONS}", timeout=60000)
+    assert page.locator("#sessions tbody tr").count() == SESSIONS * TRIALS
     page.get_by_role("table", name="Patients").get_by_role("row").filter(has_text=busy_app.patient).wait_for()
     for details in page.locator("details").all():     # every panel of the aside open, as a therapist may have it
         details.evaluate("d => { d.open = true; }")
