@@ -220,7 +220,9 @@ class AppService:
         # what is alive now (the firmware's and the client's tables, the
         # store, numpy, Starlette) lives as long as the server: keep it out of
         # the collector's full passes, which otherwise stop every thread for
-        # up to 15 ms (measured by gard bench, gc_pauses_ms)
+        # up to 15 ms (measured by gard bench, gc_pauses_ms); the garbage of
+        # the start-up first, or it would never be collected
+        gc.collect()
         gc.freeze()
 
     async def stop(self) -> None:
