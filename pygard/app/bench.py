@@ -18,19 +18,9 @@ import os
 import tempfile
 import time
 
-import numpy as np
-
 CHROMIUM = "/usr/bin/chromium"
 CHROMIUM_ARGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
                  "--disable-background-networking", "--disable-component-update", "--disable-sync"]
-
-
-def _pct(v) -> dict:
-    a = np.asarray(v, dtype=float)
-    if a.size == 0:
-        return {"n": 0}
-    return {"median": round(float(np.median(a)), 2), "p99": round(float(np.percentile(a, 99)), 2),
-            "max": round(float(a.max()), 2), "n": int(a.size)}
 
 
 def run(quick: bool = False) -> dict:
@@ -39,7 +29,7 @@ def run(quick: bool = False) -> dict:
     from playwright.sync_api import sync_playwright
 
     from .cli import ServerThread, build
-    from .trace import GcPauses, StageTrace, stage_stats
+    from .trace import GcPauses, StageTrace, distribution, stage_stats
 
     seconds = 3.0 if quick else 10.0
     clicks = 10 if quick else 30
@@ -88,8 +78,8 @@ def run(quick: bool = False) -> dict:
     return {"available": True, "seconds": seconds, "device": "emulated, 1x real time",
             "telemetry_period_s": service.link.period_s,
             "messages_per_s": round((st["messages"] - 1) / span_s, 1) if span_s == span_s else 0.0,
-            "latency_ms": _pct(st["latency"]), "click_round_trip_ms": _pct(rtt),
+            "latency_ms": distribution(st["latency"]), "click_round_trip_ms": distribution(rtt),
             "frame_rate_hz": round(st["frames"] / (st["span"] / 1000), 1),
-            "latency_stages": stages, "gc_pauses_ms": _pct(gcp.pauses_ms),
-            "sets_superseded": superseded, "frame_work_ms": _pct(st["frameWork"]),
-            "page_long_tasks_ms": _pct(st["longTasks"])}
+            "latency_stages": stages, "gc_pauses_ms": distribution(gcp.pauses_ms),
+            "sets_superseded": superseded, "frame_work_ms": distribution(st["frameWork"]),
+            "page_long_tasks_ms": distribution(st["longTasks"])}

@@ -77,7 +77,8 @@ class GcPauses:
         gc.callbacks.remove(self._cb)
 
 
-def _dist(v) -> dict:
+def distribution(v) -> dict:
+    """Median, p99 and max (2 decimals) and the count of v; {'n': 0} when empty."""
     a = np.asarray(v, dtype=float)
     if a.size == 0:
         return {"n": 0}
@@ -100,8 +101,8 @@ def stage_stats(trace: StageTrace, arrivals, period_s: float) -> dict:
         return {"n": 0}
     a = np.asarray(rows, dtype=float)
     seq, t = a[:, 0], a[:, 1:]
-    out = {f"{STAGES[i]}_to_{STAGES[i + 1]}_ms": _dist((t[:, i + 1] - t[:, i]) * 1e3) for i in range(len(STAGES) - 1)}
-    out["can_to_page_ms"] = _dist((t[:, -1] - t[:, 0]) * 1e3)
+    out = {f"{STAGES[i]}_to_{STAGES[i + 1]}_ms": distribution((t[:, i + 1] - t[:, i]) * 1e3) for i in range(len(STAGES) - 1)}
+    out["can_to_page_ms"] = distribution((t[:, -1] - t[:, 0]) * 1e3)
     late = t[:, 0] - seq * period_s
-    out["pacing_late_ms"] = _dist((late - late.min()) * 1e3)
+    out["pacing_late_ms"] = distribution((late - late.min()) * 1e3)
     return out
