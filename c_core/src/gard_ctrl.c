@@ -268,13 +268,10 @@ static void march(const gard_ctrl_t *c, const float q[2], float dir[2], float v[
                                                     : (uint32_t)GARD_IEVC_CENTERLINE_OFF;
     if (search->started == 0u) {
         /* the first step: along the band the nearer way from the direction
-         * asked for, even when that points across it (from inside the band:
-         * off it, the recovery below finds the way back, and the walk round
-         * the ring here would find nothing) */
+         * asked for, even when that points across it (off the band the
+         * recovery below finds the way back first) */
         search->started = 1u;
-        if (gard_map_permitted_at(c->map, q[0], q[1]) == 1) {
-            (void)gard_ievc_path_start(c->rings, c->map, &view, q, dir, dir);
-        }
+        (void)gard_ievc_path_start(c->rings, c->map, &view, q, dir, dir);
     }
     float want[2] = {speed * dir[0], speed * dir[1]};
     uint32_t f = 0;

@@ -621,6 +621,9 @@ int gard_ievc_path_start(const gard_ring_cache_t *rings, const gard_map_t *map,
     const float fx = gard_clampf((p_mm[0] - map->origin_mm[0]) * map->inv_res, -1.0e9f, 1.0e9f);
     const float fy = gard_clampf((p_mm[1] - map->origin_mm[1]) * map->inv_res, -1.0e9f, 1.0e9f);
     const int32_t cx = gard_floor_i32(fx), cy = gard_floor_i32(fy);
+    if (!gard_view_permitted(view, cx, cy)) {
+        return 0;
+    }
     const uint32_t r = radius_of(rings, path_min_radius(map));
     const gard_ring_point_t *ring = rings->points + rings->start[r - rings->r_min];
     const uint32_t n = rings->start[r - rings->r_min + 1u] - rings->start[r - rings->r_min];

@@ -237,9 +237,11 @@ typedef struct {
  * GARD_IEVC_PATH_MIN_*) nearest in angle to dir, at any angle — a path
  * asked to go across its band goes the nearer way along it, without first
  * finding nothing ahead and reversing. 1 and *out (unit) set; 0 and *out
- * unchanged when that circle holds no permitted point (the handle is off
- * the path: recovery first). Walks the circle outward from dir: at most
- * one lookup per ring point, none after the first permitted one.
+ * unchanged when p_mm's cell is not permitted or that circle holds no
+ * permitted point (the handle is off the path: recovery first; the walk
+ * from off the band would look at the whole circle for nothing). Walks the
+ * circle outward from dir: at most one lookup per ring point, none after
+ * the first permitted one.
  */
 int gard_ievc_path_start(const gard_ring_cache_t *rings, const gard_map_t *map,
                          const gard_view_t *view, const float p_mm[2], const float dir[2],
