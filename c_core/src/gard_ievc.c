@@ -259,8 +259,15 @@ static uint32_t run_middle(const gard_ring_point_t *p, uint32_t n, const gard_vi
     uint32_t side[2] = {0u, 0u};
     int long_side[2] = {0, 0};
     for (uint32_t s = 0; s < 2u; s++) {
+        /* k walks away from i, wrapped by a compare: a modulo per lookup (an
+         * integer division) cost more than the lookups themselves */
+        uint32_t k = i;
         while (side[s] <= CENTERLINE_MAX_RUN && side[s] < n / 2u) {
-            const uint32_t k = s == 0u ? (i + n - side[s] - 1u) % n : (i + side[s] + 1u) % n;
+            if (s == 0u) {
+                k = k == 0u ? n - 1u : k - 1u;
+            } else {
+                k = k + 1u == n ? 0u : k + 1u;
+            }
             if (!gard_view_permitted(view, cx + p[k].dx, cy + p[k].dy)) {
                 break;
             }
