@@ -15,6 +15,7 @@ and turns EMCY frames and SDO aborts into exceptions.
 """
 from __future__ import annotations
 
+import dataclasses
 import struct
 import threading
 import time
@@ -23,9 +24,9 @@ from typing import Callable, Optional
 
 import numpy as np
 
-from . import device_od, resources
+from . import device_od, maps, resources
 from .telemetry import Telemetry
-from .core import MODES, MotionRestrictionMap
+from .core import MODES, SPRING_METHODS, ControlParams, MotionRestrictionMap
 from .names import FAULTS, MOTION_FLAG_ARRIVED, STATES, fault_names
 from .errors import GardError, GardInvalidArgument, GardIOError, GardStateError, GardTimeout
 
@@ -69,6 +70,8 @@ def abort_text(code: int) -> str:
 OBJECTS = device_od.ENTRIES
 PARAMS = device_od.PARAMS  # mode parameters, the names set_params takes
 LIMITS = device_od.LIMITS  # clinician limits, the names set_limits takes
+# the mode parameters the device has under ControlParams' own names (load())
+SHARED_PARAMS = tuple(n for n in PARAMS if n in {f.name for f in dataclasses.fields(ControlParams)})
 #: the device's own bounds of each clinician limit (the same sub-index one object on)
 DEVICE_LIMITS = dict(zip(LIMITS, ("device_max_speed_mm_s", "device_max_force_n", "soft_min_x_mm",
                                   "soft_min_y_mm", "soft_max_x_mm", "soft_max_y_mm")))
@@ -276,8 +279,20 @@ class BenchClock:
     def now(self) -> float:
         return self.rig.now_us() / 1e6
 
+    STALL_S = 2.0  # wall seconds without the rig's clock moving: the bench has stopped
+
     def sleep(self, seconds: float) -> None:
-        time.sleep(float(seconds) / self.factor)
+        """``seconds`` of the rig's time, however fast the machine paces it
+        (a loaded machine runs the rig below ``factor``); returns early only
+        when the rig's clock has stopped for STALL_S of the wall's."""
+        end = self.now() + float(seconds)
+        last, moved = self.now(), time.monotonic()
+        while (now := self.now()) < end:
+            if now != last:
+                last, moved = now, time.monotonic()
+            elif time.monotonic() - moved > self.STALL_S:
+                return
+            time.sleep(min(0.005, (end - now) / self.factor))
 
     def stamp(self, received_s: float) -> float:
         return self.now()  # the rig's time when the frame came in (python-can stamps the wall's)
@@ -593,6 +608,23 @@ class GardDevice:
             if name not in PARAMS:
                 raise GardInvalidArgument(f"unknown parameter {name!r}; known: {sorted(PARAMS)}")
             self.set(name, value)
+
+    def load(self, controller) -> None:
+        """The device takes a ``pygard.Controller``'s set-up: its map, resampled
+        onto the device's own grid (map_info) and uploaded; the parameters the
+        device has under the controller's names (0x2100), the path direction;
+        the spring field's zone and method when it has one. The device keeps its
+        own limits, workspace and drive lag (they describe the hardware)."""
+        info = self.map_info()
+        self.upload_map(maps.onto_grid(controller.map, int(info["width"]), int(info["height"]),
+                                       float(info["res_mm"])))
+        p = controller.params
+        self.set_params(**{name: int(v) if isinstance(v, bool) else v
+                           for name, v in ((n, getattr(p, n)) for n in SHARED_PARAMS)})
+        self.set_params(path_dir_x=p.path_dir[0], path_dir_y=p.path_dir[1])
+        if controller.spring is not None:
+            self.set_params(zone_mm=controller.spring.zone_mm,
+                            zone_method=SPRING_METHODS[controller.spring.method])
 
     def get_param(self, name: str):
         if name not in PARAMS:

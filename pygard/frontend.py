@@ -60,6 +60,9 @@ class Device(Protocol):
     def reset_fault(self) -> None:
         """Clear the latched faults; refused while a cause persists."""
 
+    def load(self, controller) -> None:
+        """Take a ``pygard.Controller``'s map, spring field and mode parameters (from READY)."""
+
     def run(self, mode: str) -> None:
         """Run a mode ("powered", "transparent", "aan_hard", "aan_soft", "guided") from READY."""
 

@@ -14,7 +14,7 @@ clock as fast as the machine allows; the same seed gives the same run.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Optional
+from typing import ClassVar, Optional
 
 import numpy as np
 
@@ -99,6 +99,8 @@ class Telemetry(telemetry.Telemetry):
     """Per-tick records of a run (one row per firmware tick): the one schema
     (pygard/telemetry.py, here with the handle's true position and a
     (n, 3) force) and the firmware's internals of each tick."""
+
+    COMMAND_LAG_ROWS: ClassVar[int] = 1  # a tick's command is measured in the next tick
 
     tick: np.ndarray
     t_us: np.ndarray
@@ -249,6 +251,12 @@ class EmulatedDevice:
         self._upload = ffi.new("uint8_t[]", max(1, int(upload_bytes)))
         check(lib.gard_fw_set_upload_buffer(self.fw, self._upload, int(upload_bytes)), "upload buffer")
         self.controller = controller
+
+    def load(self, controller: Controller) -> None:
+        """The device takes the controller's set-up (frontend.Device.load):
+        here the controller itself, attached (its map, field and parameters are
+        the firmware's from now on)."""
+        self.attach(controller)
 
     def home(self) -> None:
         check(lib.gard_fw_home(self.fw), f"home (state {self.state})")

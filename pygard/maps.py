@@ -261,6 +261,22 @@ def from_rom(points_mm, extent: Extent, res_mm: float, pool_tiles: Optional[int]
     return m
 
 
+def onto_grid(mrm: MotionRestrictionMap, width: int, height: int, res_mm: float) -> MotionRestrictionMap:
+    """``mrm`` resampled at the cell centres of another grid (origin 0, 0): a
+    map made at any resolution and place, as a device of that grid holds it."""
+    xs = (np.arange(width) + 0.5) * res_mm
+    ys = (np.arange(height) + 0.5) * res_mm
+    ox, oy = mrm.origin_mm
+    i = np.floor((xs - ox) / mrm.res_mm).astype(np.int64)
+    j = np.floor((ys - oy) / mrm.res_mm).astype(np.int64)
+    okx = (i >= 0) & (i < mrm.width)
+    oky = (j >= 0) & (j < mrm.height)
+    src = mrm.to_mask()
+    out = np.zeros((height, width), dtype=bool)
+    out[np.ix_(oky, okx)] = src[np.ix_(j[oky], i[okx])]
+    return MotionRestrictionMap.from_mask(out, res_mm)
+
+
 def empty(extent: Extent, res_mm: float, pool_tiles: Optional[int] = None) -> MotionRestrictionMap:
     xs, ys, origin = _grid(extent, res_mm)
     return MotionRestrictionMap(len(xs), len(ys), float(res_mm), origin, pool_tiles)

@@ -536,7 +536,8 @@ def _write_outputs(out_dir, force: bool, res: dict, save_telemetry) -> None:
     """metrics.json and telemetry.npz into out_dir (pygard.outputs: no
     links followed, existing files only with force)."""
     out = outputs.prepare_dir(out_dir, OUTPUTS, force=force)
-    outputs.write_bytes(out / "metrics.json", json.dumps(res, indent=1, default=float).encode(), force=True)
+    public = {k: v for k, v in res.items() if not k.startswith("_")}  # not the telemetry and the built objects
+    outputs.write_bytes(out / "metrics.json", json.dumps(public, indent=1, default=float).encode(), force=True)
     with outputs.open_file(out / "telemetry.npz", force=True, what="telemetry") as f:
         save_telemetry(f)
 
@@ -590,40 +591,50 @@ def boot(plant, seed: int) -> Booted:
 
 def run_on(sc: dict, built: Built, booted: Booted, out_dir: Optional[Path] = None, progress=None,
            force: bool = False) -> dict:
-    """The HIL run of a built scenario on a booted device (boot(); it is used up): attach the
-    scenario's controller, move to its start, run the mode with its patient and faults,
-    evaluate; metrics.json + telemetry.npz into out_dir when given."""
+    """The HIL run of a built scenario on a booted device (boot(); it is used up), by run_with;
+    metrics.json + telemetry.npz into out_dir when given."""
     if out_dir is not None:  # refused before the run, not after it
         outputs.prepare_dir(out_dir, OUTPUTS, force=force)
-    dev = booted.dev
-    rig = dev.rig
-    dev.attach(built.controller)
-    dev.move_to(*built.start, speed_mm_s=MOVE_TO_START_MM_S)
-    t0_us = rig.now_us()
-    rig.set_patient(make_patient(sc, built, t0_us / 1e6))
-    _schedule_faults(sc, rig, t0_us)
-    dev.run(sc["mode"]["name"])
-    if progress:
-        progress(f"{sc['name']}: running {sc['duration_s']} s of {sc['mode']['name']}")
-    tel = dev.record(float(sc["duration_s"]))
-    res = evaluate(sc, built, tel, rig)
-    res.update({"name": sc["name"], "plant": plant_of(sc).spec, "boot_and_home_s": booted.boot_s,
-                "final_state": dev.state, "faults": dev.faults})
+    res = run_with(sc, built, booted.dev, booted.dev.rig, progress)
+    res.update({"plant": plant_of(sc).spec, "boot_and_home_s": booted.boot_s})
     if out_dir is not None:
-        _write_outputs(out_dir, force, res, tel.save)
-    res["_telemetry"] = tel
-    res["_built"] = built
+        _write_outputs(out_dir, force, res, res["_telemetry"].save)
     return res
 
 
-def evaluate(sc: dict, built: Built, tel, rig, lag: int = 1) -> dict:
+def run_with(sc: dict, built: Built, dev, world, progress=None, via: str = "") -> dict:
+    """The one scenario runner: a built scenario on any device in READY
+    (pygard.frontend.Device: the emulated device, or a controller over
+    CANopen) in the world it moves in (the emulator's rig: its clock, the
+    patient's hand and the injected faults, set up directly as the real world
+    would be). The device takes the scenario's controller (Device.load), moves
+    to the start, runs the mode with the patient and faults for the
+    scenario's duration; returns evaluate()'s metrics with the run's name,
+    final state and faults, its telemetry under ``_telemetry``."""
+    dev.load(built.controller)
+    dev.move_to(*built.start, speed_mm_s=MOVE_TO_START_MM_S, wait_s=60.0)
+    t0_us = world.now_us()
+    world.set_patient(make_patient(sc, built, t0_us / 1e6))
+    _schedule_faults(sc, world, t0_us)
+    dev.run(sc["mode"]["name"])
+    if progress:
+        progress(f"{sc['name']}: running {sc['duration_s']} s of {sc['mode']['name']}{via}")
+    tel = dev.record(float(sc["duration_s"]))
+    res = evaluate(sc, built, tel)
+    res.update({"name": sc["name"], "final_state": dev.state, "faults": dev.faults,
+                "_telemetry": tel, "_built": built})
+    return res
+
+
+def evaluate(sc: dict, built: Built, tel) -> dict:
     """The paper's metrics on a run's telemetry, on the positions the paper
     measured: the firmware's, from the motor encoders (HIL: per tick; device:
     per TPDO set). ``handle_*``: the same on the handle's true position (HIL:
     the emulator's, with the plant's lead error, backlash and compliance; the
     device path has none). Velocity MAE compares the target sent with the
-    velocity measured ``lag`` telemetry rows later (HIL: the next tick;
+    velocity measured ``tel.COMMAND_LAG_ROWS`` rows later (HIL: the next tick;
     device: the same TPDO set)."""
+    lag = tel.COMMAND_LAG_ROWS
     t = tel.t_s - tel.t_s[0]
     skip = int(np.searchsorted(t, float(sc.get("metrics", {}).get("skip_s", 0.0))))
     pos = tel.pos_mm[skip:]
@@ -663,25 +674,6 @@ PARK_MM = 10.0
 READY_MM = E.CENTER
 MOVE_TO_START_MM_S = 150.0
 DEVICE_GRID = (2600, 2200, 0.25)  # the emulated controller's map: 650 x 550 mm at 0.25 mm
-# ControlParams fields the device takes over SDO under the same names (0x2100)
-DEVICE_PARAMS = ("path_speed_mm_s", "mass_kg", "damping_n_s_per_m", "friction_mu", "k_n_per_mm",
-                 "c_n_s_per_mm", "lookahead_s", "guide_k_n_per_mm", "guide_c_n_s_per_mm",
-                 "guide_lead_mm", "recovery_speed_mm_s")
-
-
-def onto_grid(mrm: MotionRestrictionMap, width: int, height: int, res: float) -> MotionRestrictionMap:
-    """A map resampled at the cell centres of another grid (origin 0, 0)."""
-    xs = (np.arange(width) + 0.5) * res
-    ys = (np.arange(height) + 0.5) * res
-    ox, oy = mrm.origin_mm
-    i = np.floor((xs - ox) / mrm.res_mm).astype(np.int64)
-    j = np.floor((ys - oy) / mrm.res_mm).astype(np.int64)
-    okx = (i >= 0) & (i < mrm.width)
-    oky = (j >= 0) & (j < mrm.height)
-    src = mrm.to_mask()
-    out = np.zeros((height, width), dtype=bool)
-    out[np.ix_(oky, okx)] = src[np.ix_(j[oky], i[okx])]
-    return MotionRestrictionMap.from_mask(out, res)
 
 
 def _schedule_faults(sc: dict, rig, t0_us: int) -> None:
@@ -711,51 +703,25 @@ def run_device(sc: dict, out_dir: Optional[Path] = None, progress=None, factor: 
         outputs.prepare_dir(out_dir, OUTPUTS, force=force)
     w, h, res = DEVICE_GRID
     dev_map = MotionRestrictionMap(w, h, res)
-    spring = None
-    if "spring" in sc:
-        spring = SpringForceMap(dev_map, float(sc["spring"].get("zone_mm", 12.0)), shift=2,
-                                method=sc["spring"].get("method", "distance"), build=False)
-    else:
-        spring = SpringForceMap(dev_map, 12.0, shift=2, build=False)
+    zone = sc.get("spring", {})
+    spring = SpringForceMap(dev_map, float(zone.get("zone_mm", 12.0)), shift=2,
+                            method=zone.get("method", "distance"), build=False)
     ctrl = Controller(dev_map, ControlParams(workspace_min_mm=(5.0, 5.0), workspace_max_mm=(645.0, 545.0)),
                       spring=spring)
     channel = f"gard-{uuid.uuid4().hex[:8]}"
     with EmulatedBench(ctrl, channel=channel, factor=factor, seed=int(sc.get("seed", 1))) as bench:
-        rig = bench.rig
         with GardDevice.connect("virtual", channel, clock=bench.clock) as dev:  # rows in the rig's time
             dev.wait_state("homing", "ready", timeout_s=60)
             if not dev.homed:
                 dev.home()
             dev.wait_state("ready", timeout_s=60)
-            boot_s = rig.now_us() / 1e6
-            upload_wall = dev.upload_map(onto_grid(built.mrm, w, h, res))
-            params = built.controller.params
-            dev.set_params(**{name: getattr(params, name) for name in DEVICE_PARAMS})
-            dev.set_params(path_dir_x=params.path_dir[0], path_dir_y=params.path_dir[1],
-                           path_centerline=int(params.path_centerline))
-            if "spring" in sc:
-                dev.set_params(zone_mm=float(sc["spring"].get("zone_mm", 12.0)),
-                               zone_method=0 if sc["spring"].get("method", "distance") == "distance" else 1)
-            dev.move_to(*built.start, speed_mm_s=100.0, wait_s=60.0)
-            t0_us = rig.now_us()
-            rig.set_patient(make_patient(sc, built, t0_us / 1e6))
-            _schedule_faults(sc, rig, t0_us)
-            dev.run(sc["mode"]["name"])
-            if progress:
-                progress(f"{sc['name']}: running {sc['duration_s']} s of {sc['mode']['name']} over CANopen")
-            end_us = t0_us + float(sc["duration_s"]) * 1e6
-            t = dev.record(until=lambda: rig.now_us() >= end_us)
-            final = dev.state
-            faults = dev.faults
-    tel = t
-    res_ = evaluate(sc, built, tel, None, lag=0)
-    res_.update({"name": sc["name"], "via": "device", "plant": "ideal", "boot_and_home_s": boot_s, "final_state": final,
-                 "faults": faults, "map_upload_wall_s": upload_wall, "telemetry_rows": len(t)})
+            boot_s = bench.rig.now_us() / 1e6
+            res = run_with(sc, built, dev, bench.rig, progress, via=" over CANopen")
+    res.update({"via": "device", "plant": "ideal", "boot_and_home_s": boot_s,
+                "telemetry_rows": len(res["_telemetry"])})
     if out_dir is not None:
-        _write_outputs(out_dir, force, res_, t.save)
-    res_["_telemetry"] = tel
-    res_["_built"] = built
-    return res_
+        _write_outputs(out_dir, force, res, res["_telemetry"].save)
+    return res
 
 
 def _hold_points(sc, built, tel) -> dict:

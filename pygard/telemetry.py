@@ -11,7 +11,7 @@ tick record does not. evaluate(), the store and the plots read these names.
 from __future__ import annotations
 
 from dataclasses import dataclass, fields
-from typing import Optional
+from typing import ClassVar, Optional
 
 import numpy as np
 
@@ -31,6 +31,10 @@ class Telemetry:
     flags: Optional[np.ndarray] = None         # status flags (device_od.STATUS_FLAGS); TPDO sets only
     true_pos_mm: Optional[np.ndarray] = None   # the handle's exact position, (n, 2); emulator only
     true_vel_mm_s: Optional[np.ndarray] = None  # ... and velocity, (n, 2); emulator only
+    # rows from a desired velocity to the measured one that answers it: 0 for a
+    # TPDO set (the device pairs them), 1 for tick records (the drives answer
+    # the next tick); Table 2's velocity error compares them at this distance
+    COMMAND_LAG_ROWS: ClassVar[int] = 0
 
     def __len__(self) -> int:
         return len(self.t_s)

@@ -17,7 +17,7 @@ W, H, RES = 2600, 2200, 0.25
 
 def workspace_map(small: MotionRestrictionMap) -> MotionRestrictionMap:
     """A shape's map placed on the device's full 650 x 550 mm grid."""
-    from pygard.scenario import onto_grid
+    from pygard.maps import onto_grid
 
     return onto_grid(small, W, H, RES)
 

@@ -21,7 +21,7 @@ MEMBERS = [n for n in vars(Device) if not n.startswith("_")]
 
 def test_the_protocol_names_the_verbs_a_program_uses():
     assert {"state", "homed", "arrived", "faults", "first_fault", "home", "halt", "tare", "estop",
-            "reset_fault", "run", "move_to", "wait_state", "record", "close"} == set(MEMBERS)
+            "reset_fault", "load", "run", "move_to", "wait_state", "record", "close"} == set(MEMBERS)
 
 
 @pytest.mark.parametrize("cls", [GardDevice, EmulatedDevice], ids=lambda c: c.__name__)

@@ -20,7 +20,6 @@ from .. import experiments as E
 from .. import maps
 from ..core import MotionRestrictionMap
 from ..errors import GardInvalidArgument
-from ..scenario import onto_grid
 from .. import expr
 
 MAX_POINTS = 20000
@@ -150,7 +149,7 @@ def png(grid: Grid, data: bytes, res_mm: float = 1.0, origin_mm=(0.0, 0.0), inve
     r = _width_checked(res_mm, "PNG pixel size")
     src = maps.from_image(io.BytesIO(data), r, tuple(float(v) for v in origin_mm),
                           permitted="light" if invert else "dark")
-    m = onto_grid(src, grid.width, grid.height, grid.res_mm)
+    m = maps.onto_grid(src, grid.width, grid.height, grid.res_mm)
     if not m.to_mask().any():
         raise GardInvalidArgument("PNG: no dark pixel inside the workspace (dark = permitted)")
     return LibraryMap("png", m, "area", ref="app:png")
@@ -174,7 +173,7 @@ def stored(grid: Grid, record) -> LibraryMap:
     MapRecord.build, resampled only if it was kept on another grid."""
     m = record.build()
     if (m.width, m.height, m.res_mm, tuple(m.origin_mm)) != (grid.width, grid.height, grid.res_mm, (0.0, 0.0)):
-        m = onto_grid(m, grid.width, grid.height, grid.res_mm)
+        m = maps.onto_grid(m, grid.width, grid.height, grid.res_mm)
     pts = np.asarray(record.points_mm, dtype=np.float64)
     if record.kind == "rom":
         return LibraryMap(f"ROM {record.id}", m, "area", pts, True, ref=f"map:{record.id}")
