@@ -141,12 +141,30 @@ def equation(grid: Grid, text: str, kind: str = "curve", band_mm: float = 1.0) -
                       band_mm if kind == "curve" else None, ref="app:equation")
 
 
+PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
+_SIGNATURES = ((b"\xff\xd8\xff", "a JPEG image"), (b"GIF8", "a GIF image"), (b"BM", "a BMP image"),
+               (b"%PDF", "a PDF document"), (b"RIFF", "a WebP image"), (b"II*\x00", "a TIFF image"),
+               (b"MM\x00*", "a TIFF image"), (b"<svg", "an SVG drawing"), (b"<?xml", "an XML file"))
+
+
+def _looks_like(data: bytes) -> str:
+    for sig, what in _SIGNATURES:
+        if data.startswith(sig):
+            return f"it is {what}"
+    return f"its first bytes are {data[:8]!r}"
+
+
 def png(grid: Grid, data: bytes, res_mm: float = 1.0, origin_mm=(0.0, 0.0), invert: bool = False) -> LibraryMap:
     """A PNG (dark = permitted, top row = far edge), ``res_mm`` per pixel, placed at ``origin_mm``."""
     if not data:
         raise GardInvalidArgument("PNG: no data received")
     if len(data) > 8 * 1024 * 1024:
         raise GardInvalidArgument(f"PNG: {len(data)} bytes, at most 8 MB")
+    if not data.startswith(PNG_SIGNATURE):
+        # the page loads PNGs only: a lossy JPEG's ringing would move a wall
+        # by a cell or two, and text or a PDF is a wrong file, not a map
+        raise GardInvalidArgument(f"PNG: the file is not a PNG ({_looks_like(data)}); "
+                                  "save the map as PNG (dark = permitted)")
     r = _width_checked(res_mm, "PNG pixel size")
     src = maps.from_image(io.BytesIO(data), r, tuple(float(v) for v in origin_mm),
                           permitted="light" if invert else "dark")

@@ -499,6 +499,7 @@ class AppService:
                     run.game.set_level(a["to"])
                     self._trial_event(run, a)
                     self.note(f"difficulty {a['from']} → {a['to']} (success rate {a['success_rate']:.0%})", event=a)
+                    self.broadcast(self.status_message())   # the console's game line shows the new level
             if e.get("kind") in ("level", "done", "wall_cleared", "adapt"):
                 self.note(f"{run.game.title}: {e['kind'].replace('_', ' ')}", event=e)
         if step.edits:
@@ -979,7 +980,7 @@ class AppService:
                        0x08000022: "limits change only while no mode runs (halt first)"}.get(e.abort_code, str(e))
                 await self.refresh()
                 raise CommandError(f"{label} {v:g} {unit} refused: {why}; the limit was not changed "
-                                   f"(device limit {self.status['device_limits'][name]} {unit})") from None
+                                   f"(device limit {self.status['device_limits'][name]:g} {unit})") from None
         await self.dev_call(self._read_geometry)
         await self.refresh()
         return {"limits": self.status.get("limits")}

@@ -96,9 +96,12 @@ button("load-png", async () => {
   showError(null);
   const f = $("png").files[0];
   if (!f) { showError("choose a PNG file first"); return; }
-  const r = await fetch(`/api/map/png?token=${encodeURIComponent(token)}&res_mm=${$("png-res").value}`,
-                        { method: "POST", body: await f.arrayBuffer(), headers: { "Content-Type": "image/png" } });
-  const j = await r.json();
+  let j;
+  try {   // a lost connection or a proxy's page instead of the app's answer: said, not swallowed
+    const r = await fetch(`/api/map/png?token=${encodeURIComponent(token)}&res_mm=${$("png-res").value}`,
+                          { method: "POST", body: await f.arrayBuffer(), headers: { "Content-Type": "image/png" } });
+    j = await r.json();
+  } catch (e) { showError(`PNG upload failed: ${e.message}; the device keeps its map`); return; }
   if (!j.ok) showError(j.error);
 });
 
@@ -187,7 +190,9 @@ function endDrag(ev) {
     args = { tool: d.tool, points: d.points, width_mm: width };
     if (d.tool === "trajectory") lastStroke = d.points;
   }
-  act("edit", args).catch(() => {}).finally(() => { view.overlay = null; });
+  // the stroke stays drawn until the device took it; a stroke begun since then has its own overlay
+  const shown = view.overlay;
+  act("edit", args).catch(() => {}).finally(() => { if (view.overlay === shown) view.overlay = null; });
 }
 canvas.addEventListener("pointerup", endDrag);
 canvas.addEventListener("pointercancel", endDrag);
@@ -243,13 +248,20 @@ link.on("t", (t) => {
   if (nowMs() - rateT > 1000) { $("rate").textContent = rateN; rateN = 0; rateT = nowMs(); }
 });
 
+// The readouts: a text written only when it changed, and at most 10 times a
+// second (a text write is a relayout and a repaint of the page; at every frame
+// they were most of the console's main-thread work besides the canvas)
+function setText(el, v) { const s = String(v); if (el.textContent !== s) el.textContent = s; }
+const READOUT_EVERY_MS = 100;
+let readoutMs = 0;
 function frame() {
   const t0 = performance.now();
   const t = last, g = status && status.game;
-  if (t) {
-    $("rx").textContent = t.pos_mm[0].toFixed(1); $("ry").textContent = t.pos_mm[1].toFixed(1);
-    $("rv").textContent = Math.hypot(...t.vel_mm_s).toFixed(1); $("rf").textContent = Math.hypot(...t.force_n).toFixed(1);
-    if (t.game) $("score").textContent = t.game.score;
+  if (t && t0 - readoutMs >= READOUT_EVERY_MS) {
+    readoutMs = t0;
+    setText($("rx"), t.pos_mm[0].toFixed(1)); setText($("ry"), t.pos_mm[1].toFixed(1));
+    setText($("rv"), Math.hypot(...t.vel_mm_s).toFixed(1)); setText($("rf"), Math.hypot(...t.force_n).toFixed(1));
+    if (t.game) setText($("score"), t.game.score);
   }
   view.draw(t, t && t.game, g && g.view, g && g.name);
   link.countFrame(performance.now() - t0);

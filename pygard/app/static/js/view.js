@@ -44,7 +44,17 @@ export class WorldView {
     this.trail.push(p);
     if (this.trail.length > 300) this.trail.shift();
   }
+  // Draws a frame; false (and nothing drawn) when it would be the frame on
+  // screen again: the same telemetry set, map image, view and size, no
+  // shape being drawn. An unchanged canvas is not rastered or composited
+  // again, which on a software-rendered page is most of the browser's work.
   draw(t, game, gameView, gameName) {
+    const r = this.canvas.getBoundingClientRect();
+    const img = this.mapImage, f = this.focus || this.extent;
+    const key = [t, img, img && img.complete, r.width, r.height, window.devicePixelRatio, f[0], f[1], f[2], f[3],
+                 this.extent, gameName, gameView];
+    if (!this.overlay && this.drawn && key.every((v, i) => v === this.drawn[i])) return false;
+    this.drawn = key;
     this.resize();
     const c = this.ctx, th = THEMES[this.theme];
     c.fillStyle = th.background;
@@ -67,7 +77,7 @@ export class WorldView {
       c.stroke();
     }
     if (this.overlay) this.drawOverlay(th);
-    if (!t) return;
+    if (!t) return true;
     const [hx, hy] = this.px(t.pos_mm[0], t.pos_mm[1]);
     if (t.hand && t.hand.pointer) {   // the virtual spring from the pointer to the handle
       const [qx, qy] = this.px(t.hand.pointer[0], t.hand.pointer[1]);
@@ -82,6 +92,7 @@ export class WorldView {
     }
     c.fillStyle = th.handle; c.strokeStyle = th.handleEdge; c.lineWidth = 2;
     c.beginPath(); c.arc(hx, hy, Math.max(6, 5 * this.s), 0, 2 * Math.PI); c.fill(); c.stroke();
+    return true;
   }
   drawOverlay(th) {
     const c = this.ctx, o = this.overlay;
