@@ -37,36 +37,33 @@ class Placement:
         self._sat = out  # summed-area table of the cells outside: a window fits where it sums to 0
 
     def inscribed_circle(self) -> tuple[tuple, float]:
-        """((cx, cy) mm, radius mm): a disc inside the permitted area, as large
-        as the coarse grid finds (chessboard erosion: the radius is a lower bound)."""
+        """((cx, cy) mm, radius mm): the largest disc the coarse grid finds
+        inside the permitted area, centred on a cell centre (a lower bound on
+        the map's own: the coarse cells are conservative)."""
         if self._circle is None:
-            self._circle = self._erode()
+            self._circle = self._largest_disc()
         return self._circle
 
-    def _erode(self):
-        cur, k = self.inside, 0
-        if not cur.any():
+    def _largest_disc(self):
+        """The Euclidean distance transform (scipy) from every inside cell's
+        centre to the nearest outside cell's centre (the grid's border counts
+        as outside), d cells; every point of an outside cell is within
+        sqrt(2)/2 cells of its centre, so the disc of radius d - sqrt(2)/2
+        around an inside centre touches no outside cell. (A chessboard
+        erosion, before, found the largest square: 1/sqrt(2) of a round
+        ROM's radius.)"""
+        from scipy.ndimage import distance_transform_edt
+
+        if not self.inside.any():
             return (float("nan"), float("nan")), 0.0
-        while True:
-            nxt = cur.copy()
-            nxt[1:, :] &= cur[:-1, :]
-            nxt[:-1, :] &= cur[1:, :]
-            nxt[:, 1:] &= cur[:, :-1]
-            nxt[:, :-1] &= cur[:, 1:]
-            nxt[1:, 1:] &= cur[:-1, :-1]
-            nxt[:-1, :-1] &= cur[1:, 1:]
-            nxt[1:, :-1] &= cur[:-1, 1:]
-            nxt[:-1, 1:] &= cur[1:, :-1]
-            nxt[0, :] = nxt[-1, :] = False
-            nxt[:, 0] = nxt[:, -1] = False
-            if not nxt.any():
-                break
-            cur, k = nxt, k + 1
-        rows, cols = np.nonzero(cur)
-        # the survivor nearest the survivors' centroid: a central one
+        d = distance_transform_edt(np.pad(self.inside, 1))[1:-1, 1:-1]
+        best = d.max()
+        rows, cols = np.nonzero(d >= best - 1e-9)
+        # of the cells as far from every wall, the one nearest their centroid: a central one
         i = int(np.argmin((rows - rows.mean()) ** 2 + (cols - cols.mean()) ** 2))
         p, (ox, oy) = self.pitch, self.origin
-        return (float(ox + (cols[i] + 0.5) * p), float(oy + (rows[i] + 0.5) * p)), float((k + 0.5) * p)
+        return (float(ox + (cols[i] + 0.5) * p), float(oy + (rows[i] + 0.5) * p)), \
+            float(max(0.0, best - 0.5 * np.sqrt(2.0)) * p)
 
     def fit_rect(self, w_mm: float, h_mm: float, prefer_mm=None) -> Optional[tuple]:
         """Lower-left corner (x, y) mm of a w x h rectangle wholly inside the

@@ -130,8 +130,8 @@ def test_an_equation_loaded_from_the_page_is_the_devices_map(app_server, console
 
 
 @pytest.mark.parametrize("text, says", [
-    ("x**2 + y**", "equation"),                              # not an expression
-    ("__import__('os').system('true')", "equation"),        # code: never evaluated
+    ("x**2 + y**", "equation: column 10: syntax error"),                  # not an expression
+    ("__import__('os').system('true')", "attribute access is not allowed"),  # code: never evaluated
     ("(x-2000)**2 + (y-2000)**2 - 10**2", "permits no cell"),  # nothing inside the workspace
 ])
 def test_a_bad_equation_is_explained_and_the_device_keeps_its_map(app_server, console, text, says):

@@ -191,7 +191,7 @@ def test_a_png_that_is_not_an_image_is_refused_and_the_map_kept(app_server):
     with pytest.raises(urllib.error.HTTPError) as e:
         urllib.request.urlopen(req)
     body = json.loads(e.value.read())
-    assert e.value.code == 400 and "cannot read as an image" in body["error"]
+    assert e.value.code == 400 and "the file is not a PNG" in body["error"]
     assert app_server.service.status["map"]["generation"] == gen0
 
 

@@ -247,3 +247,24 @@ def test_polyline_edits_split_long_strokes_without_gaps():
     assert np.array_equal(m.to_mask(), direct.to_mask())
     with pytest.raises(GardInvalidArgument):
         Edit("star", True).apply(m)
+
+
+@settings(max_examples=20, deadline=None)
+@given(cx=st.floats(150, 500), cy=st.floats(150, 400), r=st.floats(40, 140),
+       squash=st.floats(0.5, 1.0))
+def test_the_inscribed_disc_is_inside_the_rom_and_nearly_as_large_as_it(cx, cy, r, squash):
+    """An elliptical ROM (semi-axes r and squash * r, closed path): the disc
+    games place their targets in lies wholly inside the map (every map cell
+    under it permitted), and it is within two coarse cells of the ellipse's
+    own largest disc (its minor semi-axis), not the largest square's 1/sqrt(2)."""
+    from pygard.app.placement import PITCH_MM, Placement
+
+    a = np.linspace(0, 2 * np.pi, 200, endpoint=False)
+    grid = library.Grid(1300, 1100, 0.5)   # the workspace at 0.5 mm: a quarter of the device's cells
+    rom = library.rom(grid, np.column_stack([cx + r * np.cos(a), cy + squash * r * np.sin(a)]))
+    (x, y), radius = Placement(rom.mrm).inscribed_circle()
+    mask, res = rom.mrm.to_mask(), grid.res_mm
+    rows, cols = np.indices(mask.shape)
+    under = (((cols + 0.5) * res - x) ** 2 + ((rows + 0.5) * res - y) ** 2) <= radius ** 2
+    assert under.any() and mask[under].all(), "the disc reaches outside the ROM"
+    assert radius >= squash * r - 2 * PITCH_MM - 1.0, (radius, squash * r)

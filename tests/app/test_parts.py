@@ -75,8 +75,12 @@ def test_the_pointer_hand_refuses_bad_values():
 
 
 def test_the_library_refuses_bad_input_with_its_reason():
-    with pytest.raises(GardInvalidArgument, match="cannot read as an image"):
+    with pytest.raises(GardInvalidArgument, match="not a PNG"):
         library.png(GRID, b"not an image")
+    with pytest.raises(GardInvalidArgument, match="not a PNG .it is a JPEG image"):
+        library.png(GRID, b"\xff\xd8\xff\xe0" + b"\0" * 40)
+    with pytest.raises(GardInvalidArgument, match="cannot read as an image"):   # a PNG's signature, then nothing
+        library.png(GRID, b"\x89PNG\r\n\x1a\n" + b"\0" * 20)
     with pytest.raises(GardInvalidArgument, match="no data"):
         library.png(GRID, b"")
     with pytest.raises(GardInvalidArgument, match="at least 2"):
