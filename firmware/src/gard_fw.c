@@ -428,11 +428,185 @@ static void recover_drives(gard_fw_t *fw, uint64_t now_us)
     fw->recover_us = now_us;
 }
 
-/* Step of the state machine: velocity request per axis and drive request. */
+/* BOOT: power the ADCs up (they are powered down from init on, so the
+ * start cannot be refused) and calibrate them. */
+static void step_boot(gard_fw_t *fw, uint64_t now_us)
+{
+    (void)gard_fw_ads1232_start(&fw->adc, now_us); /* ESTATE only when already powered */
+    go(fw, GARD_FW_STATE_CALIBRATING, now_us);
+}
+
+/* CALIBRATING: restart ADCs a reset powered down (one tick of PDWN low
+ * lies between), configure the drives once the three ADCs are tared. */
+static void step_calibrating(gard_fw_t *fw, uint64_t now_us)
+{
+    if (!fw->adc.powered) {
+        (void)gard_fw_ads1232_start(&fw->adc, now_us); /* powered down: cannot be refused */
+    } else if (gard_fw_ads1232_phase(&fw->adc) == GARD_FW_ADS1232_READY) {
+        start_configuring(fw, now_us);
+    }
+}
+
+/* The first CONFIGURING tick after the relay has settled gives each drive
+ * found in FAULT one fault-reset edge (a drive that lost its DC bus or its
+ * communication comes back faulted). */
+static void reset_faulted_drives(gard_fw_t *fw)
+{
+    uint8_t i;
+    for (i = 0u; i < GARD_FW_AXES; i++) {
+        if (drive_faulted(fw, i)) {
+            (void)gard_fw_cia402_fault_reset(&fw->can, i); /* EINVAL only for axis >= 2 */
+        }
+    }
+}
+
+/* CONFIGURING: the master's SDO configuration, then the relay (settling
+ * relay_settle_us), then enabling within enable_timeout_us: HOMING, or
+ * READY when the axes are still homed. A failed master is DRIVE_CONFIG. */
+static void step_configuring(gard_fw_t *fw, uint64_t now_us, gard_fw_drive_request_t *req)
+{
+    if (fw->can.phase == GARD_FW_CIA402_PHASE_FAILED) {
+        raise_fault(fw, GARD_FW_FAULT_DRIVE_CONFIG, now_us);
+        return;
+    }
+    if (fw->can.phase != GARD_FW_CIA402_PHASE_OPERATIONAL) {
+        return;
+    }
+    if (fw->config_phase == GARD_FW_CONFIG_MASTER) {
+        fw->config_phase = GARD_FW_CONFIG_RELAY;
+        fw->config_phase_us = now_us;
+    }
+    set_drive_enable(fw, true);
+    if (fw->config_phase == GARD_FW_CONFIG_RELAY) {
+        if (gard_fw_elapsed_us(now_us, fw->config_phase_us) < fw->cfg.relay_settle_us) {
+            return;
+        }
+        fw->config_phase = GARD_FW_CONFIG_ENABLING;
+        fw->config_phase_us = now_us;
+    }
+    if (!fw->config_reset_sent) {
+        reset_faulted_drives(fw);
+        fw->config_reset_sent = true;
+    }
+    *req = GARD_FW_DRIVE_ENABLE;
+    if (gard_fw_cia402_state(&fw->can, 0u) == GARD_FW_CIA402_OPERATION_ENABLED &&
+        gard_fw_cia402_state(&fw->can, 1u) == GARD_FW_CIA402_OPERATION_ENABLED) {
+        go(fw, both_homed(fw) ? GARD_FW_STATE_READY : GARD_FW_STATE_HOMING, now_us);
+    } else if (gard_fw_elapsed_us(now_us, fw->config_phase_us) > fw->cfg.enable_timeout_us) {
+        raise_fault(fw, GARD_FW_FAULT_DRIVE_CONFIG, now_us);
+    }
+}
+
+/* HOMING: both axes start together on gard_fw_home (or at once with
+ * auto_home) and step until both are DONE (READY) or one alarms (HOMING
+ * fault). A homing call refused for a non-finite raw position is the
+ * MOTION fault: the position the zero would come from is not trustworthy. */
+static void step_homing(gard_fw_t *fw, uint64_t now_us, float v_req[GARD_FW_AXES],
+                        gard_fw_drive_request_t *req)
+{
+    bool idle = fw->homing[0].phase == GARD_FW_HOMING_IDLE &&
+                fw->homing[1].phase == GARD_FW_HOMING_IDLE;
+    bool done = true;
+    bool refused = false;
+    uint8_t i;
+    *req = GARD_FW_DRIVE_ENABLE;
+    if (idle && (fw->cfg.auto_home || fw->home_requested)) {
+        for (i = 0u; i < GARD_FW_AXES; i++) {
+            if (gard_fw_homing_start(&fw->homing[i], fw->raw_mm[i], fw->limit_on[i], now_us) !=
+                GARD_OK) {
+                refused = true;
+            }
+        }
+        fw->home_requested = false;
+    }
+    for (i = 0u; i < GARD_FW_AXES; i++) {
+        if (gard_fw_homing_step(&fw->homing[i], fw->raw_mm[i], fw->limit_on[i], fw->limit_raw[i],
+                                now_us, &v_req[i]) != GARD_OK) {
+            refused = true; /* v_req[i] stays 0 */
+        }
+        done = done && fw->homing[i].phase == GARD_FW_HOMING_DONE;
+    }
+    if (refused) {
+        raise_fault(fw, GARD_FW_FAULT_MOTION, now_us);
+    } else if (fw->homing[0].phase == GARD_FW_HOMING_ALARM ||
+               fw->homing[1].phase == GARD_FW_HOMING_ALARM) {
+        raise_fault(fw, GARD_FW_FAULT_HOMING, now_us);
+    } else if (done) {
+        go(fw, GARD_FW_STATE_READY, now_us);
+    }
+}
+
+/* RUNNING: the dead man (a jog not refreshed within jog_timeout_us) and
+ * the PC heartbeat (0x1016) are HOST_LINK; otherwise the motion source
+ * (jog, move, c_core) gives the request, a failure of it is MOTION. */
+static void step_running(gard_fw_t *fw, uint64_t now_us, float v_req[GARD_FW_AXES],
+                         gard_fw_drive_request_t *req)
+{
+    float force_xy[GARD_FW_AXES];
+    float dt_s = (float)fw->cfg.tick_period_us * 1.0e-6f;
+    *req = GARD_FW_DRIVE_ENABLE;
+    if (fw->cfg.jog_timeout_us != 0u && fw->motion.source == GARD_FW_MOTION_JOG &&
+        gard_fw_elapsed_us(now_us, fw->jog_us) > fw->cfg.jog_timeout_us) {
+        raise_fault(fw, GARD_FW_FAULT_HOST_LINK, now_us);
+        return;
+    }
+    if (fw->link.host_missing) { /* the PC is gone (0x1016) */
+        raise_fault(fw, GARD_FW_FAULT_HOST_LINK, now_us);
+        return;
+    }
+    force_xy[0] = fw->force_n[0];
+    force_xy[1] = fw->force_n[1];
+    if (gard_fw_motion_step(&fw->motion, fw->pos_mm, fw->vel_mm_s, force_xy, dt_s, v_req,
+                            &fw->motion_flags) != GARD_OK) {
+        v_req[0] = 0.0f;
+        v_req[1] = 0.0f;
+        raise_fault(fw, GARD_FW_FAULT_MOTION, now_us);
+    }
+}
+
+/* PROTECTIVE_STOP with a reset pending on drives in FAULT: the power stage
+ * is closed first (a drive that faulted on losing its DC bus cannot clear
+ * otherwise), the drives stay disabled, one fault-reset edge after
+ * relay_settle_us, then the reset completes when both have left FAULT, or
+ * is refused at reset_deadline_us. */
+static void step_pending_reset(gard_fw_t *fw, uint64_t now_us)
+{
+    if (!fw->reset_edge_sent) {
+        if (gard_fw_elapsed_us(now_us, fw->reset_us) >= fw->cfg.relay_settle_us) {
+            reset_faulted_drives(fw);
+            fw->reset_edge_sent = true;
+        }
+    } else if (!drive_faulted(fw, 0u) && !drive_faulted(fw, 1u)) {
+        uint32_t latched = fw->safety.latched;
+        if ((persisting(fw) & BIT(GARD_FW_FAULT_HOST_LINK)) == 0u &&
+            gard_fw_safety_reset(&fw->safety, 0u) == GARD_OK) {
+            finish_reset(fw, latched, now_us);
+        } else {
+            refuse_reset(fw);
+        }
+        return;
+    }
+    if (now_us >= fw->reset_deadline_us) {
+        refuse_reset(fw);
+    }
+}
+
+/* PROTECTIVE_STOP: the drives' recovery (DRIVE_COMM with a heartbeat
+ * missing) and a pending drive fault reset; leaving it is the reset's. */
+static void step_protective_stop(gard_fw_t *fw, uint64_t now_us)
+{
+    recover_drives(fw, now_us);
+    if (fw->reset_pending) {
+        step_pending_reset(fw, now_us);
+    }
+}
+
+/* Step of the state machine: velocity request per axis and drive request.
+ * The switch only dispatches to the state's step; a state that sets no
+ * request leaves the drives disabled and the velocity 0. */
 static void step_state(gard_fw_t *fw, uint64_t now_us, float v_req[GARD_FW_AXES],
                        gard_fw_drive_request_t *req)
 {
-    uint8_t i;
     v_req[0] = 0.0f;
     v_req[1] = 0.0f;
     *req = GARD_FW_DRIVE_DISABLE;
@@ -440,141 +614,26 @@ static void step_state(gard_fw_t *fw, uint64_t now_us, float v_req[GARD_FW_AXES]
 
     switch (fw->state) {
     case GARD_FW_STATE_BOOT:
-        (void)gard_fw_ads1232_start(&fw->adc, now_us);
-        go(fw, GARD_FW_STATE_CALIBRATING, now_us);
+        step_boot(fw, now_us);
         break;
-
     case GARD_FW_STATE_CALIBRATING:
-        if (!fw->adc.powered) {
-            (void)gard_fw_ads1232_start(&fw->adc, now_us);
-        } else if (gard_fw_ads1232_phase(&fw->adc) == GARD_FW_ADS1232_READY) {
-            start_configuring(fw, now_us);
-        }
+        step_calibrating(fw, now_us);
         break;
-
     case GARD_FW_STATE_CONFIGURING:
-        if (fw->can.phase == GARD_FW_CIA402_PHASE_FAILED) {
-            raise_fault(fw, GARD_FW_FAULT_DRIVE_CONFIG, now_us);
-            break;
-        }
-        if (fw->can.phase != GARD_FW_CIA402_PHASE_OPERATIONAL) {
-            break;
-        }
-        if (fw->config_phase == GARD_FW_CONFIG_MASTER) {
-            fw->config_phase = GARD_FW_CONFIG_RELAY;
-            fw->config_phase_us = now_us;
-        }
-        set_drive_enable(fw, true);
-        if (fw->config_phase == GARD_FW_CONFIG_RELAY) {
-            if (gard_fw_elapsed_us(now_us, fw->config_phase_us) < fw->cfg.relay_settle_us) {
-                break;
-            }
-            fw->config_phase = GARD_FW_CONFIG_ENABLING;
-            fw->config_phase_us = now_us;
-        }
-        if (!fw->config_reset_sent) {
-            for (i = 0u; i < GARD_FW_AXES; i++) {
-                if (drive_faulted(fw, i)) {
-                    (void)gard_fw_cia402_fault_reset(&fw->can, i);
-                }
-            }
-            fw->config_reset_sent = true;
-        }
-        *req = GARD_FW_DRIVE_ENABLE;
-        if (gard_fw_cia402_state(&fw->can, 0u) == GARD_FW_CIA402_OPERATION_ENABLED &&
-            gard_fw_cia402_state(&fw->can, 1u) == GARD_FW_CIA402_OPERATION_ENABLED) {
-            go(fw, both_homed(fw) ? GARD_FW_STATE_READY : GARD_FW_STATE_HOMING, now_us);
-        } else if (gard_fw_elapsed_us(now_us, fw->config_phase_us) > fw->cfg.enable_timeout_us) {
-            raise_fault(fw, GARD_FW_FAULT_DRIVE_CONFIG, now_us);
-        }
+        step_configuring(fw, now_us, req);
         break;
-
-    case GARD_FW_STATE_HOMING: {
-        bool idle = fw->homing[0].phase == GARD_FW_HOMING_IDLE &&
-                    fw->homing[1].phase == GARD_FW_HOMING_IDLE;
-        bool done = true;
-        *req = GARD_FW_DRIVE_ENABLE;
-        if (idle && (fw->cfg.auto_home || fw->home_requested)) {
-            for (i = 0u; i < GARD_FW_AXES; i++) {
-                (void)gard_fw_homing_start(&fw->homing[i], fw->raw_mm[i], fw->limit_on[i], now_us);
-            }
-            fw->home_requested = false;
-        }
-        for (i = 0u; i < GARD_FW_AXES; i++) {
-            (void)gard_fw_homing_step(&fw->homing[i], fw->raw_mm[i], fw->limit_on[i],
-                                      fw->limit_raw[i], now_us, &v_req[i]);
-            done = done && fw->homing[i].phase == GARD_FW_HOMING_DONE;
-        }
-        if (fw->homing[0].phase == GARD_FW_HOMING_ALARM ||
-            fw->homing[1].phase == GARD_FW_HOMING_ALARM) {
-            raise_fault(fw, GARD_FW_FAULT_HOMING, now_us);
-        } else if (done) {
-            go(fw, GARD_FW_STATE_READY, now_us);
-        }
+    case GARD_FW_STATE_HOMING:
+        step_homing(fw, now_us, v_req, req);
         break;
-    }
-
     case GARD_FW_STATE_READY:
-        *req = GARD_FW_DRIVE_ENABLE;
+        *req = GARD_FW_DRIVE_ENABLE; /* target 0, ramped down by the clamp */
         break;
-
-    case GARD_FW_STATE_RUNNING: {
-        float force_xy[GARD_FW_AXES];
-        float dt = (float)fw->cfg.tick_period_us * 1.0e-6f;
-        *req = GARD_FW_DRIVE_ENABLE;
-        if (fw->cfg.jog_timeout_us != 0u && fw->motion.source == GARD_FW_MOTION_JOG &&
-            gard_fw_elapsed_us(now_us, fw->jog_us) > fw->cfg.jog_timeout_us) {
-            raise_fault(fw, GARD_FW_FAULT_HOST_LINK, now_us);
-            break;
-        }
-        if (fw->link.host_missing) { /* the PC is gone (0x1016) */
-            raise_fault(fw, GARD_FW_FAULT_HOST_LINK, now_us);
-            break;
-        }
-        force_xy[0] = fw->force_n[0];
-        force_xy[1] = fw->force_n[1];
-        if (gard_fw_motion_step(&fw->motion, fw->pos_mm, fw->vel_mm_s, force_xy, dt, v_req,
-                                &fw->motion_flags) != GARD_OK) {
-            v_req[0] = 0.0f;
-            v_req[1] = 0.0f;
-            raise_fault(fw, GARD_FW_FAULT_MOTION, now_us);
-        }
+    case GARD_FW_STATE_RUNNING:
+        step_running(fw, now_us, v_req, req);
         break;
-    }
-
     case GARD_FW_STATE_PROTECTIVE_STOP:
-        recover_drives(fw, now_us);
-        if (!fw->reset_pending) {
-            break;
-        }
-        /* Drive fault reset: the power stage is closed first (a drive that
-         * faulted on losing its DC bus cannot clear otherwise), the drives
-         * stay disabled, then one fault-reset edge, then wait for them to
-         * leave FAULT. */
-        if (!fw->reset_edge_sent) {
-            if (gard_fw_elapsed_us(now_us, fw->reset_us) >= fw->cfg.relay_settle_us) {
-                for (i = 0u; i < GARD_FW_AXES; i++) {
-                    if (drive_faulted(fw, i)) {
-                        (void)gard_fw_cia402_fault_reset(&fw->can, i);
-                    }
-                }
-                fw->reset_edge_sent = true;
-            }
-        } else if (!drive_faulted(fw, 0u) && !drive_faulted(fw, 1u)) {
-            uint32_t latched = fw->safety.latched;
-            if ((persisting(fw) & BIT(GARD_FW_FAULT_HOST_LINK)) == 0u &&
-                gard_fw_safety_reset(&fw->safety, 0u) == GARD_OK) {
-                finish_reset(fw, latched, now_us);
-            } else {
-                refuse_reset(fw);
-            }
-            break;
-        }
-        if (now_us >= fw->reset_deadline_us) {
-            refuse_reset(fw);
-        }
+        step_protective_stop(fw, now_us);
         break;
-
     default:
         break;
     }

@@ -145,92 +145,127 @@ static void latch_bits(gard_fw_safety_t *s, uint32_t bits, uint64_t now_us, uint
     *added |= fresh;
 }
 
-gard_status_t gard_fw_safety_update(gard_fw_safety_t *s, const gard_fw_safety_input_t *in,
-                                       uint32_t *new_faults)
+/* One tick's findings: `detect` the conditions present now (new ones are
+ * latched), `cause` the latched faults whose cause persists (a reset is
+ * refused while one does). Each check below adds to both. */
+typedef struct findings {
+    uint32_t detect;
+    uint32_t cause;
+} findings_t;
+
+/* Saturating consecutive-tick counter: `hit` counts up, a miss restarts it. */
+static uint8_t count_run(uint8_t n, bool hit)
 {
-    const gard_fw_safety_config_t *c;
-    uint32_t detect = 0u;
-    uint32_t cause = 0u;
-    uint32_t added = 0u;
-    float dt;
+    if (!hit) {
+        return 0u;
+    }
+    return (n < UINT8_MAX) ? (uint8_t)(n + 1u) : n;
+}
+
+/* Without motion checks (drives not expected enabled) the motion filters
+ * restart, so a stale model or count cannot trip a fault at the next enable. */
+static void restart_motion_filters(gard_fw_safety_t *s, uint8_t i)
+{
+    s->v_model_mm_s[i] = 0.0f;
+    s->following_us[i] = 0u;
+    s->overspeed_n[i] = 0u;
+    s->overaccel_n[i] = 0u;
+}
+
+/* OVERSPEED: encoder speed above the limit by the margin for filter_ticks
+ * ticks in a row (one noisy position difference is not a runaway). */
+static void check_overspeed(gard_fw_safety_t *s, const gard_fw_safety_input_t *in, uint8_t i,
+                            findings_t *f)
+{
+    const gard_fw_safety_config_t *c = &s->cfg;
+    bool over = absf(in->enc_vel_mm_s[i]) > c->speed_limit_mm_s[i] * (1.0f + c->overspeed_margin);
+    s->overspeed_n[i] = count_run(s->overspeed_n[i], over);
+    if (s->overspeed_n[i] >= c->filter_ticks) {
+        f->detect |= BIT(GARD_FW_FAULT_OVERSPEED);
+    }
+}
+
+/* OVERACCEL: the drive's velocity actual (TPDO2, not the encoder
+ * difference, which is noisier) changing faster than accel_fault_mm_s2,
+ * filtered like the speed; needs last tick's value (have_prev). */
+static void check_overaccel(gard_fw_safety_t *s, const gard_fw_safety_input_t *in, uint8_t i,
+                            float dt_s, findings_t *f)
+{
+    const gard_fw_safety_config_t *c = &s->cfg;
+    bool over = s->have_prev &&
+                absf(in->drive_vel_mm_s[i] - s->prev_drive_vel_mm_s[i]) > c->accel_fault_mm_s2 * dt_s;
+    s->overaccel_n[i] = count_run(s->overaccel_n[i], over);
+    if (s->overaccel_n[i] >= c->filter_ticks) {
+        f->detect |= BIT(GARD_FW_FAULT_OVERACCEL);
+    }
+}
+
+/* FOLLOWING: the encoder against the command passed through the drive's
+ * own ramp (v_model), outside tol + frac * |v_model| for following_time_us:
+ * a drive that does not do what it is told (stalled, disconnected motor). */
+static void check_following(gard_fw_safety_t *s, const gard_fw_safety_input_t *in, uint8_t i,
+                            float dt_s, findings_t *f)
+{
+    const gard_fw_safety_config_t *c = &s->cfg;
+    float step = c->accel_limit_mm_s2[i] * dt_s;
+    float d = in->cmd_vel_mm_s[i] - s->v_model_mm_s[i];
+    float tol;
+    if (d > step) {
+        d = step;
+    } else if (d < -step) {
+        d = -step;
+    }
+    s->v_model_mm_s[i] += d;
+    tol = c->following_tol_mm_s + c->following_tol_frac * absf(s->v_model_mm_s[i]);
+    if (absf(in->enc_vel_mm_s[i] - s->v_model_mm_s[i]) > tol) {
+        s->following_us[i] += c->tick_period_us;
+    } else {
+        s->following_us[i] = 0u;
+    }
+    if (s->following_us[i] >= c->following_time_us) {
+        f->detect |= BIT(GARD_FW_FAULT_FOLLOWING);
+    }
+}
+
+/* FOLLOWING at once: toward a soft limit faster than the axis can still
+ * stop before it at the motor's full deceleration, i.e. the drive does not
+ * follow the braking curve (e.g. its RPDOs are lost and it keeps the last
+ * target); the 50 ms filter of check_following would be too late. The
+ * position is one tick old, hence one more tick of reaction. */
+static void check_stop_distance(const gard_fw_safety_t *s, const gard_fw_safety_input_t *in,
+                                uint8_t i, float dt_s, findings_t *f)
+{
+    const gard_fw_safety_config_t *c = &s->cfg;
+    float v = in->enc_vel_mm_s[i];
+    float d_mm = (v > 0.0f) ? c->soft_max_mm[i] - in->pos_mm[i] : in->pos_mm[i] - c->soft_min_mm[i];
+    float vmax = gard_fw_safety_stop_speed(c->accel_limit_mm_s2[i], brake_time(c, dt_s) + dt_s, d_mm);
+    if (absf(v) > vmax + c->following_tol_mm_s) {
+        f->detect |= BIT(GARD_FW_FAULT_FOLLOWING);
+    }
+}
+
+/* The motion faults of both axes. Their causes persist while any axis
+ * moves (a reset must not be accepted with the machine in motion). */
+static void check_motion(gard_fw_safety_t *s, const gard_fw_safety_input_t *in, float dt_s,
+                         findings_t *f)
+{
     bool moving = false;
     uint8_t i;
-    if (s == NULL || in == NULL || !input_finite(in)) {
-        return GARD_EINVAL;
-    }
-    c = &s->cfg;
-    dt = (float)c->tick_period_us * 1.0e-6f;
-
-    /* --- motion: speed, acceleration, following ------------------------ */
     for (i = 0u; i < GARD_FW_AXES; i++) {
-        if (absf(in->enc_vel_mm_s[i]) > c->standstill_mm_s) {
+        if (absf(in->enc_vel_mm_s[i]) > s->cfg.standstill_mm_s) {
             moving = true;
         }
     }
     for (i = 0u; i < GARD_FW_AXES; i++) {
         if (!in->motion_checks) {
-            s->v_model_mm_s[i] = 0.0f;
-            s->following_us[i] = 0u;
-            s->overspeed_n[i] = 0u;
-            s->overaccel_n[i] = 0u;
+            restart_motion_filters(s, i);
             continue;
         }
-        /* overspeed, filtered over filter_ticks consecutive ticks */
-        if (absf(in->enc_vel_mm_s[i]) > c->speed_limit_mm_s[i] * (1.0f + c->overspeed_margin)) {
-            if (s->overspeed_n[i] < UINT8_MAX) {
-                s->overspeed_n[i]++;
-            }
-        } else {
-            s->overspeed_n[i] = 0u;
-        }
-        if (s->overspeed_n[i] >= c->filter_ticks) {
-            detect |= BIT(GARD_FW_FAULT_OVERSPEED);
-        }
-        /* acceleration from the drive's velocity actual */
-        if (s->have_prev &&
-            absf(in->drive_vel_mm_s[i] - s->prev_drive_vel_mm_s[i]) > c->accel_fault_mm_s2 * dt) {
-            if (s->overaccel_n[i] < UINT8_MAX) {
-                s->overaccel_n[i]++;
-            }
-        } else {
-            s->overaccel_n[i] = 0u;
-        }
-        if (s->overaccel_n[i] >= c->filter_ticks) {
-            detect |= BIT(GARD_FW_FAULT_OVERACCEL);
-        }
-        /* following: encoder vs the command passed through the drive's ramp */
-        {
-            float step = c->accel_limit_mm_s2[i] * dt;
-            float d = in->cmd_vel_mm_s[i] - s->v_model_mm_s[i];
-            float tol;
-            if (d > step) {
-                d = step;
-            } else if (d < -step) {
-                d = -step;
-            }
-            s->v_model_mm_s[i] += d;
-            tol = c->following_tol_mm_s + c->following_tol_frac * absf(s->v_model_mm_s[i]);
-            if (absf(in->enc_vel_mm_s[i] - s->v_model_mm_s[i]) > tol) {
-                s->following_us[i] += c->tick_period_us;
-            } else {
-                s->following_us[i] = 0u;
-            }
-            if (s->following_us[i] >= c->following_time_us) {
-                detect |= BIT(GARD_FW_FAULT_FOLLOWING);
-            }
-        }
-        /* toward a soft limit faster than the axis can still stop before it
-         * at the motor's full deceleration: the drive does not follow the
-         * braking curve (e.g. its RPDOs are lost and it keeps the last
-         * target). At once: the 50 ms filter above would be too late. The
-         * position is one tick old, hence one more tick of reaction. */
+        check_overspeed(s, in, i, f);
+        check_overaccel(s, in, i, dt_s, f);
+        check_following(s, in, i, dt_s, f);
         if (in->homed) {
-            float v = in->enc_vel_mm_s[i];
-            float d = (v > 0.0f) ? c->soft_max_mm[i] - in->pos_mm[i] : in->pos_mm[i] - c->soft_min_mm[i];
-            float vmax = gard_fw_safety_stop_speed(c->accel_limit_mm_s2[i], brake_time(c, dt) + dt, d);
-            if (absf(v) > vmax + c->following_tol_mm_s) {
-                detect |= BIT(GARD_FW_FAULT_FOLLOWING);
-            }
+            check_stop_distance(s, in, i, dt_s, f);
         }
     }
     for (i = 0u; i < GARD_FW_AXES; i++) {
@@ -238,112 +273,153 @@ gard_status_t gard_fw_safety_update(gard_fw_safety_t *s, const gard_fw_safety_in
     }
     s->have_prev = in->motion_checks;
     if (moving) {
-        cause |= BIT(GARD_FW_FAULT_OVERSPEED) | BIT(GARD_FW_FAULT_OVERACCEL) |
-                 BIT(GARD_FW_FAULT_FOLLOWING) | BIT(GARD_FW_FAULT_SOFT_LIMIT);
+        f->cause |= BIT(GARD_FW_FAULT_OVERSPEED) | BIT(GARD_FW_FAULT_OVERACCEL) |
+                    BIT(GARD_FW_FAULT_FOLLOWING) | BIT(GARD_FW_FAULT_SOFT_LIMIT);
     }
+}
 
-    /* --- workspace ------------------------------------------------------ */
-    if (in->homed) {
-        for (i = 0u; i < GARD_FW_AXES; i++) {
+/* SOFT_LIMIT and LIMIT_SWITCH (homed only: the limits are in homed
+ * coordinates, and homing itself runs onto the switch). */
+static void check_workspace(const gard_fw_safety_t *s, const gard_fw_safety_input_t *in,
+                            findings_t *f)
+{
+    const gard_fw_safety_config_t *c = &s->cfg;
+    uint8_t i;
+    for (i = 0u; i < GARD_FW_AXES; i++) {
+        if (in->homed) {
             if (in->pos_mm[i] < c->soft_min_mm[i] - c->soft_tol_mm ||
                 in->pos_mm[i] > c->soft_max_mm[i] + c->soft_tol_mm) {
-                detect |= BIT(GARD_FW_FAULT_SOFT_LIMIT);
+                f->detect |= BIT(GARD_FW_FAULT_SOFT_LIMIT);
             }
             if (in->limit_switch[i]) {
-                detect |= BIT(GARD_FW_FAULT_LIMIT_SWITCH);
+                f->detect |= BIT(GARD_FW_FAULT_LIMIT_SWITCH);
             }
         }
-    }
-    for (i = 0u; i < GARD_FW_AXES; i++) {
         /* a home switch that reads engaged with the (homed) axis inside the
          * workspace cannot be actuated: stuck closed or a broken wire */
         if (in->limit_switch[i] && in->axis_homed[i] &&
             in->pos_mm[i] >= c->soft_min_mm[i] - c->soft_tol_mm) {
-            cause |= BIT(GARD_FW_FAULT_LIMIT_SWITCH);
+            f->cause |= BIT(GARD_FW_FAULT_LIMIT_SWITCH);
         }
     }
+}
 
-    /* --- force ------------------------------------------------------------ */
+/* FORCE_SENSOR in any ADC phase; FORCE_LIMIT (released below
+ * force_release_frac of the limit, a hysteresis), FORCE_STALE and
+ * FORCE_SATURATED only while the ADCs deliver (force_checks). */
+static void check_force(const gard_fw_safety_t *s, const gard_fw_safety_input_t *in,
+                        findings_t *f)
+{
+    const gard_fw_safety_config_t *c = &s->cfg;
+    uint8_t i;
     for (i = 0u; i < GARD_FW_FORCE_AXES; i++) {
         if (in->force_error[i]) {
-            detect |= BIT(GARD_FW_FAULT_FORCE_SENSOR);
-            cause |= BIT(GARD_FW_FAULT_FORCE_SENSOR);
+            f->detect |= BIT(GARD_FW_FAULT_FORCE_SENSOR);
+            f->cause |= BIT(GARD_FW_FAULT_FORCE_SENSOR);
         }
         if (!in->force_checks) {
             continue;
         }
         if (absf(in->force_n[i]) > c->force_limit_n[i]) {
-            detect |= BIT(GARD_FW_FAULT_FORCE_LIMIT);
+            f->detect |= BIT(GARD_FW_FAULT_FORCE_LIMIT);
         }
         if (absf(in->force_n[i]) > c->force_limit_n[i] * c->force_release_frac) {
-            cause |= BIT(GARD_FW_FAULT_FORCE_LIMIT);
+            f->cause |= BIT(GARD_FW_FAULT_FORCE_LIMIT);
         }
         if (in->force_age_us[i] > c->force_stale_us) {
-            detect |= BIT(GARD_FW_FAULT_FORCE_STALE);
-            cause |= BIT(GARD_FW_FAULT_FORCE_STALE);
+            f->detect |= BIT(GARD_FW_FAULT_FORCE_STALE);
+            f->cause |= BIT(GARD_FW_FAULT_FORCE_STALE);
         }
         if (in->force_saturated[i]) {
-            detect |= BIT(GARD_FW_FAULT_FORCE_SATURATED);
-            cause |= BIT(GARD_FW_FAULT_FORCE_SATURATED);
+            f->detect |= BIT(GARD_FW_FAULT_FORCE_SATURATED);
+            f->cause |= BIT(GARD_FW_FAULT_FORCE_SATURATED);
         }
     }
+}
 
-    /* --- drives ----------------------------------------------------------- */
+/* DRIVE_FAULT and DRIVE_COMM once the drives are configured; their causes
+ * (FAULT state, heartbeat or TPDOs missing) are judged in every state. */
+static void check_drives(const gard_fw_safety_input_t *in, findings_t *f)
+{
+    uint8_t i;
     for (i = 0u; i < GARD_FW_AXES; i++) {
         if (in->drive_checks) {
             if (in->drive_fault[i] || in->drive_disabled[i]) {
-                detect |= BIT(GARD_FW_FAULT_DRIVE_FAULT);
+                f->detect |= BIT(GARD_FW_FAULT_DRIVE_FAULT);
             }
             if (!in->drive_comm_ok[i]) {
-                detect |= BIT(GARD_FW_FAULT_DRIVE_COMM);
+                f->detect |= BIT(GARD_FW_FAULT_DRIVE_COMM);
             }
         }
         if (in->drive_fault_state[i]) {
-            cause |= BIT(GARD_FW_FAULT_DRIVE_FAULT);
+            f->cause |= BIT(GARD_FW_FAULT_DRIVE_FAULT);
         }
         if (!in->drive_alive[i] || in->drive_tpdo_stale[i]) {
-            cause |= BIT(GARD_FW_FAULT_DRIVE_COMM);
+            f->cause |= BIT(GARD_FW_FAULT_DRIVE_COMM);
         }
     }
+}
 
-    /* --- CAN -------------------------------------------------------------- */
-    if (in->can_tx_fail_ticks >= c->can_tx_fail_ticks) {
-        detect |= BIT(GARD_FW_FAULT_CAN_TX);
+/* CAN_TX after can_tx_fail_ticks failing ticks in a row (a full queue for
+ * one tick is not yet a lost bus); CAN_BUS_OFF at once. */
+static void check_can(const gard_fw_safety_t *s, const gard_fw_safety_input_t *in, findings_t *f)
+{
+    if (in->can_tx_fail_ticks >= s->cfg.can_tx_fail_ticks) {
+        f->detect |= BIT(GARD_FW_FAULT_CAN_TX);
     }
     if (in->can_tx_fail_ticks > 0u) {
-        cause |= BIT(GARD_FW_FAULT_CAN_TX);
+        f->cause |= BIT(GARD_FW_FAULT_CAN_TX);
     }
     if (in->can_bus_off) {
-        detect |= BIT(GARD_FW_FAULT_CAN_BUS_OFF);
-        cause |= BIT(GARD_FW_FAULT_CAN_BUS_OFF);
+        f->detect |= BIT(GARD_FW_FAULT_CAN_BUS_OFF);
+        f->cause |= BIT(GARD_FW_FAULT_CAN_BUS_OFF);
     }
+}
 
-    /* --- tick timing ------------------------------------------------------ */
+/* TICK_MISSED: one gap beyond max_tick_gap_us, or a run of gaps of more
+ * than 1.5 periods (each lost a tick; one is tolerated, a run is a lost
+ * control rate, e.g. every other tick: 500 Hz). TICK_OVERRUN: the previous
+ * tick ran too long. */
+static void check_tick_timing(gard_fw_safety_t *s, const gard_fw_safety_input_t *in,
+                              findings_t *f)
+{
+    const gard_fw_safety_config_t *c = &s->cfg;
+    bool late = (uint64_t)in->tick_gap_us * 2u > (uint64_t)c->tick_period_us * 3u;
     if (in->tick_gap_us > c->max_tick_gap_us) {
-        detect |= BIT(GARD_FW_FAULT_TICK_MISSED);
+        f->detect |= BIT(GARD_FW_FAULT_TICK_MISSED);
     }
-    /* a gap of more than 1.5 periods lost a tick; one is tolerated, a run of
-     * them is a lost control rate (e.g. every other tick: 500 Hz) */
-    if ((uint64_t)in->tick_gap_us * 2u > (uint64_t)c->tick_period_us * 3u) {
-        if (s->late_ticks < UINT8_MAX) {
-            s->late_ticks++;
-        }
-    } else {
-        s->late_ticks = 0u;
-    }
+    s->late_ticks = count_run(s->late_ticks, late);
     if (s->late_ticks >= c->late_tick_limit) {
-        detect |= BIT(GARD_FW_FAULT_TICK_MISSED);
+        f->detect |= BIT(GARD_FW_FAULT_TICK_MISSED);
     }
     if (s->late_ticks >= 2u) {
-        cause |= BIT(GARD_FW_FAULT_TICK_MISSED);
+        f->cause |= BIT(GARD_FW_FAULT_TICK_MISSED);
     }
     if (in->tick_duration_us > c->max_tick_duration_us) {
-        detect |= BIT(GARD_FW_FAULT_TICK_OVERRUN);
+        f->detect |= BIT(GARD_FW_FAULT_TICK_OVERRUN);
     }
+}
 
-    s->active = detect;
-    latch_bits(s, detect, in->now_us, &added);
-    s->persisting = s->latched & cause;
+gard_status_t gard_fw_safety_update(gard_fw_safety_t *s, const gard_fw_safety_input_t *in,
+                                       uint32_t *new_faults)
+{
+    findings_t f = {0u, 0u};
+    uint32_t added = 0u;
+    float dt_s;
+    if (s == NULL || in == NULL || !input_finite(in)) {
+        return GARD_EINVAL;
+    }
+    dt_s = (float)s->cfg.tick_period_us * 1.0e-6f;
+    check_motion(s, in, dt_s, &f);
+    check_workspace(s, in, &f);
+    check_force(s, in, &f);
+    check_drives(in, &f);
+    check_can(s, in, &f);
+    check_tick_timing(s, in, &f);
+
+    s->active = f.detect;
+    latch_bits(s, f.detect, in->now_us, &added);
+    s->persisting = s->latched & f.cause;
     if (new_faults != NULL) {
         *new_faults = added;
     }
