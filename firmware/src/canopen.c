@@ -307,6 +307,6 @@ int32_t gard_fw_sdo_poll(gard_fw_sdo_t *sdo, uint64_t now_us, gard_hal_can_frame
         return 0;
     }
     sdo_fail(sdo, GARD_ETIMEOUT, GARD_SDO_ABORT_TIMEOUT);
-    (void)gard_co_sdo_abort(abort_out, sdo->node, sdo->index, sdo->sub, GARD_SDO_ABORT_TIMEOUT);
+    (void)gard_co_sdo_abort(abort_out, sdo->node, sdo->index, sdo->sub, GARD_SDO_ABORT_TIMEOUT); /* abort_out checked above */
     return 1;
 }

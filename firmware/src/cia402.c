@@ -192,6 +192,7 @@ gard_status_t gard_fw_cia402_init(gard_fw_cia402_t *m, const gard_fw_cia402_conf
     m->cfg = *cfg;
     for (i = 0u; i < GARD_FW_AXES; i++) {
         m->drive[i].node = cfg->node[i];
+        /* EINVAL only for NULL, node 0 or > 127 and timeout 0: checked above */
         (void)gard_fw_sdo_init(&m->drive[i].sdo, cfg->node[i], cfg->sdo_timeout_us);
         m->drive[i].request = GARD_FW_DRIVE_DISABLE;
     }
@@ -206,7 +207,7 @@ static void restart(gard_fw_cia402_t *m, uint64_t now_us)
     uint8_t i;
     for (i = 0u; i < GARD_FW_AXES; i++) {
         gard_fw_cia402_drive_t *d = &m->drive[i];
-        (void)gard_fw_sdo_init(&d->sdo, d->node, m->cfg.sdo_timeout_us);
+        (void)gard_fw_sdo_init(&d->sdo, d->node, m->cfg.sdo_timeout_us); /* checked by init */
         d->step = (uint8_t)(m->cfg.check_device_type ? 0u : 1u);
         d->retries_left = m->cfg.sdo_retries;
         d->configured = false;
@@ -499,6 +500,11 @@ int32_t gard_fw_cia402_process(gard_fw_cia402_t *m, uint64_t now_us,
     if (cap < GARD_FW_CIA402_MAX_FRAMES) {
         return GARD_ENOMEM;
     }
+    /* The frame builders below (gard_co_nmt / _sync / _heartbeat,
+     * gard_fw_cia402_rpdo1) fail only for a NULL frame, an invalid node or
+     * NMT command: `out` has room for every frame (cap checked above), the
+     * nodes were checked by init and the commands are constants. Hence
+     * their results are dropped. */
 
     /* 0. a drive that rebooted lost its configuration: everything again,
      * once the supervisor has had the reboot (gard_fw_cia402_comm_ok false:

@@ -493,7 +493,7 @@ int32_t gard_fw_link_on_frame(gard_fw_t *fw, const gard_hal_can_frame_t *f, uint
             /* STOPPED serves no SDO: a PC could not halt a running mode any
              * more, so the mode ends here as by a halt */
             l->nmt = GARD_CO_STATE_STOPPED;
-            (void)gard_fw_halt(fw);
+            (void)gard_fw_halt(fw); /* EINVAL only on NULL; a halt is OK in every state */
             break;
         case GARD_CO_NMT_PREOPERATIONAL: l->nmt = GARD_CO_STATE_PREOPERATIONAL; break;
         case GARD_CO_NMT_RESET_NODE:
@@ -503,7 +503,7 @@ int32_t gard_fw_link_on_frame(gard_fw_t *fw, const gard_hal_can_frame_t *f, uint
             comm_defaults(fw);
             fw->can.cfg.own_heartbeat_ms = fw->cfg.can.own_heartbeat_ms;
             gard_sdo_server_reset(&l->sdo);
-            (void)gard_fw_cia402_announce_boot(&fw->can);
+            (void)gard_fw_cia402_announce_boot(&fw->can); /* EINVAL only on NULL */
             break;
         default: break;
         }

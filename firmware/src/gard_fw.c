@@ -28,8 +28,10 @@ gard_status_t gard_fw_config_default(gard_fw_config_t *cfg)
     for (i = 0u; i < GARD_FW_AXES; i++) {
         cfg->axis[i].counts_per_mm = 2000.0f;
         cfg->axis[i].direction = 1.0f;
+        /* cannot fail: cfg is not NULL and the travel a positive constant */
         (void)gard_fw_homing_config_default(&cfg->homing[i], cfg->axis[i].travel_mm);
     }
+    /* the part defaults fail only on NULL */
     (void)gard_fw_ads1232_config_default(&cfg->adc);
     cfg->force_estimator = GARD_FW_FORCE_HOLD;
     (void)gard_fw_cia402_config_default(&cfg->can);
@@ -135,6 +137,7 @@ static void enter_stop(gard_fw_t *fw, uint64_t now_us)
     }
     go(fw, GARD_FW_STATE_PROTECTIVE_STOP, now_us);
     fw->recover_us = now_us; /* a recovery of the drives only after the stop has held */
+    /* stop and abort fail only on NULL: both are members of fw */
     (void)gard_fw_motion_stop(&fw->motion);
     for (i = 0u; i < GARD_FW_AXES; i++) {
         gard_fw_homing_phase_t p = fw->homing[i].phase;
@@ -150,6 +153,8 @@ static void enter_stop(gard_fw_t *fw, uint64_t now_us)
 
 static void raise_fault(gard_fw_t *fw, gard_fw_fault_t fault, uint64_t now_us)
 {
+    /* 1 newly latched, 0 already latched: the stop follows either way;
+     * EINVAL only for a fault out of range, and `fault` is a constant */
     (void)gard_fw_safety_latch(&fw->safety, fault, now_us);
     enter_stop(fw, now_us);
 }
@@ -198,6 +203,8 @@ static void receive(gard_fw_t *fw, uint64_t now_us)
             }
             continue;
         }
+        /* 0 = not the master's either: a frame for nobody on this node,
+         * ignored like any other node's traffic */
         (void)gard_fw_cia402_on_frame(&fw->can, &f, now_us, &reply, &reply_len);
         if (reply_len != 0u) {
             send_frame(fw, &reply);
@@ -351,7 +358,7 @@ static void supervise(gard_fw_t *fw, uint64_t now_us)
 static void start_configuring(gard_fw_t *fw, uint64_t now_us)
 {
     if (fw->need_reconfigure || fw->can.phase != GARD_FW_CIA402_PHASE_OPERATIONAL) {
-        (void)gard_fw_cia402_configure(&fw->can, now_us);
+        (void)gard_fw_cia402_configure(&fw->can, now_us); /* EINVAL only on NULL */
         fw->need_reconfigure = false;
     }
     fw->config_phase = GARD_FW_CONFIG_MASTER;
@@ -389,7 +396,7 @@ static void finish_reset(gard_fw_t *fw, uint32_t latched, uint64_t now_us)
     uint8_t i;
     if (reconf || (latched & REHOME_FAULTS) != 0u) {
         for (i = 0u; i < GARD_FW_AXES; i++) {
-            (void)gard_fw_homing_abort(&fw->homing[i]);
+            (void)gard_fw_homing_abort(&fw->homing[i]); /* EINVAL only on NULL */
         }
     }
     fw->need_reconfigure = fw->need_reconfigure || reconf;
@@ -401,7 +408,7 @@ static void finish_reset(gard_fw_t *fw, uint32_t latched, uint64_t now_us)
         fw->target_mm_s[i] = 0.0f;
     }
     if (recal) {
-        (void)gard_fw_ads1232_power_down(&fw->adc); /* restarted next tick */
+        (void)gard_fw_ads1232_power_down(&fw->adc); /* restarted next tick; EINVAL only on NULL */
         go(fw, GARD_FW_STATE_CALIBRATING, now_us);
     } else {
         start_configuring(fw, now_us);
@@ -424,7 +431,7 @@ static void recover_drives(gard_fw_t *fw, uint64_t now_us)
         gard_fw_elapsed_us(now_us, fw->recover_us) < GARD_FW_RECOVER_PERIOD_US) {
         return;
     }
-    (void)gard_fw_cia402_configure(&fw->can, now_us);
+    (void)gard_fw_cia402_configure(&fw->can, now_us); /* EINVAL only on NULL */
     fw->recover_us = now_us;
 }
 
@@ -715,6 +722,9 @@ gard_status_t gard_fw_tick(gard_fw_t *fw)
 
     /* 1-2. inputs */
     receive(fw, now);
+    /* both keep their results for later in the tick: host_missing (read
+     * by step_running), the samples (read by measure); the poll's EINVAL
+     * is for NULL only */
     (void)gard_fw_link_host_check(&fw->link, now);
     (void)gard_fw_ads1232_poll(&fw->adc, now);
     measure(fw, now);
@@ -772,6 +782,7 @@ gard_status_t gard_fw_tick(gard_fw_t *fw)
 
     /* 6. outputs: RPDO + SYNC + heartbeat, power stage */
     for (i = 0u; i < GARD_FW_AXES; i++) {
+        /* EINVAL only for NULL, an axis >= 2 or a request outside the enum */
         (void)gard_fw_cia402_command(&fw->can, i, req, to_counts(&fw->cfg.axis[i], fw->target_mm_s[i]));
     }
     n = gard_fw_cia402_process(&fw->can, now, frames, GARD_FW_CIA402_MAX_FRAMES);
@@ -809,7 +820,7 @@ gard_status_t gard_fw_poll(gard_fw_t *fw)
     }
     now = fw->hal->now_us(fw->hal->ctx);
     receive(fw, now);
-    (void)gard_fw_ads1232_poll(&fw->adc, now);
+    (void)gard_fw_ads1232_poll(&fw->adc, now); /* samples kept for the tick; EINVAL only on NULL */
     return GARD_OK;
 }
 
@@ -827,7 +838,7 @@ gard_status_t gard_fw_home(gard_fw_t *fw)
         }
     } else if (fw->state == GARD_FW_STATE_READY) {
         for (i = 0u; i < GARD_FW_AXES; i++) {
-            (void)gard_fw_homing_abort(&fw->homing[i]);
+            (void)gard_fw_homing_abort(&fw->homing[i]); /* EINVAL only on NULL */
         }
         go(fw, GARD_FW_STATE_HOMING, fw->hal->now_us(fw->hal->ctx));
     } else {
@@ -846,7 +857,10 @@ gard_status_t gard_fw_jog(gard_fw_t *fw, float vx_mm_s, float vy_mm_s)
         !both_homed(fw)) {
         return GARD_ESTATE;
     }
-    (void)gard_fw_motion_set_jog(&fw->motion, vx_mm_s, vy_mm_s);
+    const gard_status_t st = gard_fw_motion_set_jog(&fw->motion, vx_mm_s, vy_mm_s);
+    if (st != GARD_OK) {
+        return st;
+    }
     fw->jog_us = fw->hal->now_us(fw->hal->ctx);
     if (fw->state == GARD_FW_STATE_READY) {
         go(fw, GARD_FW_STATE_RUNNING, fw->jog_us);
@@ -921,11 +935,11 @@ gard_status_t gard_fw_halt(gard_fw_t *fw)
         return GARD_EINVAL;
     }
     if (fw->state == GARD_FW_STATE_RUNNING) {
-        (void)gard_fw_motion_stop(&fw->motion);
+        (void)gard_fw_motion_stop(&fw->motion); /* EINVAL only on NULL */
         go(fw, GARD_FW_STATE_READY, fw->hal->now_us(fw->hal->ctx));
     } else if (fw->state == GARD_FW_STATE_HOMING) {
         for (i = 0u; i < GARD_FW_AXES; i++) {
-            (void)gard_fw_homing_abort(&fw->homing[i]);
+            (void)gard_fw_homing_abort(&fw->homing[i]); /* EINVAL only on NULL */
         }
         fw->home_requested = false;
     }
@@ -968,7 +982,7 @@ gard_status_t gard_fw_reset_fault(gard_fw_t *fw)
         return GARD_OK;
     }
     now = fw->hal->now_us(fw->hal->ctx);
-    (void)gard_fw_link_host_check(&fw->link, now);
+    (void)gard_fw_link_host_check(&fw->link, now); /* refreshes host_missing for persisting() */
     if ((persisting(fw) & ~BIT(GARD_FW_FAULT_DRIVE_FAULT)) != 0u) {
         fw->last_reset = GARD_ESTATE;
         fw->reset_refused = persisting(fw);
@@ -980,7 +994,7 @@ gard_status_t gard_fw_reset_fault(gard_fw_t *fw)
      * drive it then finds in FAULT: its last statusword is stale, and
      * without RPDOs no fault-reset edge could be sent from here. */
     for (i = 0u; i < GARD_FW_AXES; i++) {
-        (void)gard_fw_cia402_clear_emcy(&fw->can, i);
+        (void)gard_fw_cia402_clear_emcy(&fw->can, i); /* EINVAL only for NULL or axis >= 2 */
         drive_reset = drive_reset || drive_faulted(fw, i);
         fresh = fresh && gard_fw_cia402_comm_ok(&fw->can, i, now);
     }

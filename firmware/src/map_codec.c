@@ -272,6 +272,9 @@ gard_status_t gard_map_codec_apply(gard_map_t *map, const uint8_t *data, size_t 
     if (mixed > (uint32_t)(map->grid.slots - map->grid.used)) {
         return GARD_ENOMEM;
     }
+    /* the stream passed gard_map_codec_check above: the decoding steps
+     * below cannot fail, and fill_tile fails only for a tile outside the
+     * grid, which the check excluded */
     (void)dec_start(&d, data, len, map->grid.width, map->grid.height);
     c.width = map->grid.width;
     c.tiles_x = map->grid.tiles_x;
@@ -375,7 +378,7 @@ gard_status_t gard_map_codec_encode(const gard_map_t *map, uint8_t *out, size_t 
             y = y1;
         } else {
             put_varint(&e, n);
-            (void)row_runs(g, y, &e);
+            (void)row_runs(g, y, &e); /* n, counted above; e.full is checked after the loop */
             y++;
         }
     }

@@ -47,10 +47,11 @@ gard_status_t gard_sdo_server_abort_frame(const gard_sdo_server_t *s, uint16_t i
 static int32_t abort_to(gard_sdo_server_t *s, uint16_t index, uint8_t sub, uint32_t code,
                         gard_hal_can_frame_t *resp)
 {
-    (void)gard_sdo_server_abort_frame(s, index, sub, code, resp);
+    (void)gard_sdo_server_abort_frame(s, index, sub, code, resp); /* fails only on NULL resp */
     if ((s->state == GARD_SDO_SERVER_DOWNLOAD || s->state == GARD_SDO_SERVER_BLOCK_DOWNLOAD ||
          s->state == GARD_SDO_SERVER_BLOCK_END) && s->domain) {
-        /* tell a streamed object its transfer died (it discards the data) */
+        /* tell a streamed object its transfer died (it discards the data);
+         * nothing is left to answer, so its result has no one to go to */
         (void)s->od.write(s->od.ctx, s->index, s->sub, s->offset, NULL, 0u, 0u, true);
     }
     s->state = GARD_SDO_SERVER_IDLE;
@@ -421,6 +422,7 @@ static int32_t upload_segment(gard_sdo_server_t *s, const gard_hal_can_frame_t *
 static void drop_transfer(gard_sdo_server_t *s)
 {
     if (s->state != GARD_SDO_SERVER_IDLE && s->state != GARD_SDO_SERVER_UPLOAD && s->domain) {
+        /* the aborted stream discards its data; no one to answer */
         (void)s->od.write(s->od.ctx, s->index, s->sub, s->offset, NULL, 0u, 0u, true);
     }
     s->state = GARD_SDO_SERVER_IDLE;
@@ -506,7 +508,7 @@ static int32_t serve_urgent(gard_sdo_server_t *s, const gard_hal_can_frame_t *re
         code = GARD_SDO_ABORT_STATE; /* a segmented upload waits for the open transfer */
     }
     if (code != 0u) {
-        (void)gard_sdo_server_abort_frame(s, index, sub, code, resp); /* the open one goes on */
+        (void)gard_sdo_server_abort_frame(s, index, sub, code, resp); /* the open one goes on; fails only on NULL */
     }
     s->urgent++;
     return 1;

@@ -337,7 +337,7 @@ static uint32_t trial_step(gard_fw_t *fw, uint32_t max_tiles)
         }
         if (t->grid.used != 0u) {
             s->upload.trial_tiles++;
-            (void)gard_grid_fill_tile(&t->grid, tx, ty, 255u);
+            (void)gard_grid_fill_tile(&t->grid, tx, ty, 255u); /* (tx, ty) is the job's own tile: in range */
         }
         if (s->upload.trial_tiles > s->field->grid.slots) {
             s->spring_job.active = 0;
@@ -355,6 +355,8 @@ static uint32_t trial_step(gard_fw_t *fw, uint32_t max_tiles)
 static void trial_restore(gard_fw_t *fw)
 {
     const gard_spring_field_t *f = fw->store.field;
+    /* the zone and method the field already had: neither abort of
+     * set_zone (no field, zone too wide) can happen */
     (void)gard_fw_store_set_zone(fw, f->zone_mm, f->method);
 }
 
@@ -647,11 +649,11 @@ int32_t gard_fw_background_step(gard_fw_t *fw, uint32_t max_tiles)
      * (clearing the field for a rebuild is O(tiles) index writes). */
     const uint32_t saved = fw->hal->critical_enter(fw->hal->ctx);
     if (s->spring_pending_rebuild) {
-        (void)gard_spring_job_rebuild(&s->spring_job, s->field);
+        (void)gard_spring_job_rebuild(&s->spring_job, s->field); /* EINVAL only on NULL: field checked above */
         s->spring_pending_rebuild = false;
         s->spring_pending_edit = false;
     } else if (s->spring_pending_edit) {
-        (void)gard_spring_job_add(&s->spring_job, s->field, &s->spring_pending);
+        (void)gard_spring_job_add(&s->spring_job, s->field, &s->spring_pending); /* EINVAL only on NULL */
         s->spring_pending_edit = false;
     }
     fw->hal->critical_exit(fw->hal->ctx, saved);

@@ -24,6 +24,8 @@ static gard_fw_t s_fw;
 
 void gard_port_on_tick(void)
 {
+    /* EINVAL only on NULL; a re-entered tick (ESTATE) is latched as
+     * TICK_OVERRUN by the next one, nothing for the handler to do */
     (void)gard_fw_tick(&s_fw);
 #ifdef GARD_PORT_QEMU_SMOKE
     gard_port_smoke_after_tick(&s_fw);
@@ -51,7 +53,7 @@ int main(void)
     gard_fw_config_t cfg;
     gard_status_t can_init;
 
-    (void)gard_port_reset_flags();
+    (void)gard_port_reset_flags(); /* latched now, before anything resets again; the platform object reads the latch */
     gard_port_watchdog_start();
     gard_port_gpio_init(); /* safe levels first: relay open, ADCs powered down */
     if (gard_port_clock_init() != GARD_OK) {
@@ -65,7 +67,7 @@ int main(void)
     if (gard_port_memory_init(&core) != GARD_OK) {
         gard_port_fatal(GARD_PORT_FATAL_MEMORY);
     }
-    (void)gard_port_fw_config(&cfg);
+    (void)gard_port_fw_config(&cfg); /* EINVAL only on NULL; gard_fw_init checks the result */
     if (gard_fw_init(&s_fw, gard_port_hal(), &cfg) != GARD_OK ||
         gard_fw_attach_core(&s_fw, &core->ctrl, &core->map, &core->field, core->scratch,
                             core->scratch_bytes) != GARD_OK ||
@@ -75,6 +77,8 @@ int main(void)
     {
         gard_fw_platform_t platform;
         gard_port_platform(&platform);
+        /* EINVAL only for a reset cause out of range: then 0x2001 reads
+         * the zeroed defaults, and the device runs on */
         (void)gard_fw_set_platform(&s_fw, &platform);
     }
 #ifdef GARD_PORT_QEMU_SMOKE
@@ -85,7 +89,7 @@ int main(void)
     gard_port_tick_start();
     for (;;) {
         const uint32_t saved = gard_port_irq_save();
-        (void)gard_fw_poll(&s_fw);
+        (void)gard_fw_poll(&s_fw); /* ESTATE only inside a tick: masked out here */
 #ifdef GARD_PORT_QEMU_SMOKE
         if (gard_port_smoke_use_wfi())
 #endif
@@ -94,6 +98,8 @@ int main(void)
         }
         gard_port_irq_restore(saved);
         /* One spring-field tile (~0.7 M instructions), preemptible by the tick. */
+        /* work left or an error, both reported to the PC by the objects
+         * (0x2310:10, 0x2320:8, the field's valid flag): the loop goes on */
         (void)gard_fw_background_step(&s_fw, 1u);
     }
 }

@@ -210,8 +210,9 @@ static void probe_core(gard_port_core_t *core)
           "circle map and spring field fit the static buffers");
 
     gard_ctrl_default_params(&params);
-    (void)gard_ctrl_init(&s_probe, &params, &core->map, &core->field, &core->rings);
-    (void)gard_ctrl_set_mode(&s_probe, GARD_MODE_AAN_SOFT, pos0);
+    check(gard_ctrl_init(&s_probe, &params, &core->map, &core->field, &core->rings) == GARD_OK &&
+              gard_ctrl_set_mode(&s_probe, GARD_MODE_AAN_SOFT, pos0) == GARD_OK,
+          "controller on the static buffers starts the soft-boundary mode");
     in.pos_mm[0] = pos0[0];
     in.pos_mm[1] = pos0[1];
     in.vel_mm_s[0] = 0.0f;
@@ -352,7 +353,7 @@ static void stackguard_test(void)
     put_s("stack guard test: recursing into the guard at ");
     put_x((uint32_t)(uintptr_t)&_sstack);
     flush();
-    (void)recurse(0u);
+    (void)recurse(0u); /* never returns: the guard faults first (the line below says so if not) */
     put_s("FAIL the recursion came back");
     flush();
     semihost_exit(0);
@@ -426,7 +427,7 @@ static void report(gard_fw_t *fw)
     const uint32_t timing = GARD_FW_FAULT_BIT(GARD_FW_FAULT_TICK_MISSED) |
                             GARD_FW_FAULT_BIT(GARD_FW_FAULT_TICK_OVERRUN);
 
-    (void)gard_fw_faults(fw, &mask, &first);
+    (void)gard_fw_faults(fw, &mask, &first); /* EINVAL only on NULL */
     gard_port_can_stats(&cs);
     put_s("ticks ");
     put_u(s_ticks.ticks);
