@@ -33,7 +33,7 @@
  * clock), the same code stuck_code_limit times in a row. Saturation is a
  * flag on the sample.
  *
- * Memory: caller-owned gard_fw_ads1232_t (400 bytes on Cortex-M4); keeps a pointer to
+ * Memory: caller-owned gard_fw_ads1232_t, part of gard_fw_t; keeps a pointer to
  * the hal. Time per poll: O(channels), at most 3 x 26 SCLK pulses.
  */
 #ifndef GARD_ADS1232_H
@@ -99,9 +99,9 @@ typedef struct gard_fw_ads1232_config {
     uint8_t words_per_poll;      /* most words clocked out per poll, 0 = all (0).
                                     The three convert together; 1 spreads them
                                     over three ticks (a word stays until the
-                                    next conversion, 12.5 ms at 80 SPS): on the
-                                    MCU a word is ~1600 instructions of SCLK
-                                    timing, so a tick reads one (docs/firmware.md) */
+                                    next conversion, 12.5 ms at 80 SPS): a word's
+                                    SCLK timing is a large share of an MCU tick
+                                    (docs/performance.md), so the port reads one */
     gard_fw_ads1232_channel_config_t channel[GARD_FW_ADS1232_CHANNELS];
 } gard_fw_ads1232_config_t;
 

@@ -18,7 +18,7 @@
  * gard_fw_cia402_process() writes the frames of one tick into a caller
  * buffer. Nothing here calls the HAL; the tick sends the frames.
  *
- * Memory: one gard_fw_cia402_t owned by the caller (336 bytes on Cortex-M4). No
+ * Memory: one gard_fw_cia402_t owned by the caller, part of gard_fw_t. No
  * allocation, no pointers kept to arguments. Every function is O(1) (the
  * configuration list has a fixed length).
  */

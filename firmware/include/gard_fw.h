@@ -26,8 +26,10 @@
  * timer flag is set), never concurrently. A re-entered tick is refused and
  * latched as TICK_OVERRUN by the next tick.
  *
- * Memory: gard_fw_t is caller-owned (1936 bytes on Cortex-M4, no heap); it keeps a
- * pointer to the hal and, if given, to the telemetry ring buffer.
+ * Memory: gard_fw_t is caller-owned (no heap); it keeps a pointer to the
+ * hal and, if given, to the telemetry ring buffer. Its size on the
+ * Cortex-M4F is in docs/performance.md ("STM32F405"); the STM32 port
+ * asserts its RAM budget at build time (GARD_PORT_FW_BUDGET_BYTES).
  */
 #ifndef GARD_FW_H
 #define GARD_FW_H

@@ -15,7 +15,7 @@
  * disabled, DRIVE_ENABLE low) is the device's job (gard_fw.c), in the same
  * tick in which update()/latch() report a new fault.
  *
- * Memory: caller-owned struct (176 bytes on Cortex-M4), no pointers kept. O(1) calls.
+ * Memory: caller-owned struct, part of gard_fw_t; no pointers kept. O(1) calls.
  */
 #ifndef GARD_SAFETY_H
 #define GARD_SAFETY_H

@@ -133,9 +133,9 @@ gard_status_t gard_fw_set_upload_buffer(struct gard_fw *fw, void *buf, size_t by
 /*
  * Main-loop work, with interrupts enabled (the tick may preempt it): a
  * queued upload commit or map edit, then the spring-field tiles they left
- * to recompute (cfg.spring_staged), at most max_tiles per call (~0.7 M
- * instructions each on a Cortex-M4F with 1 mm field cells and a 12 mm zone,
- * so never inside a 1 ms tick). Returns the work left (0 = nothing to do)
+ * to recompute (cfg.spring_staged), at most max_tiles per call (a tile
+ * takes several ticks' worth of instructions on a Cortex-M4F,
+ * docs/performance.md, so never inside a 1 ms tick). Returns the work left (0 = nothing to do)
  * or a negative error. The tick only queues work; this context owns the
  * job and writes the field's tiles. A tick that preempts a tile write reads
  * old or new values of that tile, both valid extensions; index entries are

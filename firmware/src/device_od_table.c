@@ -6,8 +6,8 @@
 #include "gard_fw.h"
 
 /* A row's offset is a uint16_t (gard_od.h): the build fails here when
- * gard_fw_t outgrows it (C99 has no _Static_assert). */
-typedef char gard_od_offsets_fit[(sizeof(gard_fw_t) <= 0xFFFFu) ? 1 : -1];
+ * gard_fw_t outgrows it. */
+GARD_FW_STATIC_ASSERT(sizeof(gard_fw_t) <= 0xFFFFu, gard_od_offsets_fit);
 
 /* {index, sub, type, binding, hook,
  *  flags,

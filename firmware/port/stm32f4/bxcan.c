@@ -52,6 +52,7 @@ typedef struct can_state {
 } can_state_t;
 
 static can_state_t s_can;
+GARD_FW_STATIC_ASSERT(sizeof(can_state_t) <= GARD_PORT_CAN_BUDGET_BYTES, can_rings_fit_their_ram_budget);
 
 static gard_hal_can_frame_t *tx_slot(uint32_t q, uint32_t n)
 {

@@ -48,6 +48,19 @@
 #define GARD_PORT_CAN_HEARTBEAT_RING 2u /* HEARTBEAT: boot-up + one heartbeat */
 #define GARD_PORT_CAN_SERVICE_RING 8u   /* SERVICE (SDO answers, TPDOs) */
 
+/* RAM budgets of the port's single instances (docs/performance.md,
+ * "STM32F405", has what they measure). RAM is budgeted at 128 KB for SRAM
+ * and CCM together; CCM holds the 8 KB stack, so .bss has 120 KB, shared
+ * as below. Each file asserts its own at build time (main.c, memory.c,
+ * bxcan.c, hal_stm32f4.c) and memory.c that they add up: a struct that
+ * grows past its share fails the build, not the flashed device. */
+#define GARD_PORT_RAM_BUDGET_BYTES 131072u   /* SRAM + CCM */
+#define GARD_PORT_STACK_BYTES 8192u          /* CCM: GARD_STACK_SIZE of stm32f405_sections.ld */
+#define GARD_PORT_FW_BUDGET_BYTES 3584u      /* gard_fw_t: the device (main.c) */
+#define GARD_PORT_CORE_BUDGET_BYTES 116736u  /* memory.c: map, field, scratch, rings, upload, controller */
+#define GARD_PORT_CAN_BUDGET_BYTES 1024u     /* bxcan.c: the CAN rings */
+#define GARD_PORT_HAL_BUDGET_BYTES 128u      /* hal_stm32f4.c: the HAL's context */
+
 /* PRIMASK save-and-mask / restore (nests). */
 static inline uint32_t gard_port_irq_save(void)
 {

@@ -151,6 +151,7 @@ typedef struct port_state {
 } port_state_t;
 
 static port_state_t s_port;
+GARD_FW_STATIC_ASSERT(sizeof(port_state_t) <= GARD_PORT_HAL_BUDGET_BYTES, hal_context_fits_its_ram_budget);
 
 void gard_port_time_init(void)
 {

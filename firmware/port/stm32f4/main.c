@@ -21,6 +21,7 @@
 #include "stm32f405_regs.h"
 
 static gard_fw_t s_fw;
+GARD_FW_STATIC_ASSERT(sizeof(gard_fw_t) <= GARD_PORT_FW_BUDGET_BYTES, gard_fw_t_fits_its_ram_budget);
 
 void gard_port_on_tick(void)
 {

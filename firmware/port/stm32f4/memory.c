@@ -56,6 +56,16 @@ static uint32_t s_ring_start[GARD_PORT_RING_R_MAX - GARD_PORT_RING_R_MIN + 2u];
 static uint32_t s_upload[GARD_PORT_UPLOAD_BYTES / 4u];
 static gard_port_core_t s_core;
 
+GARD_FW_STATIC_ASSERT(sizeof s_map_index + sizeof s_map_pool + sizeof s_field_index + sizeof s_field_pool +
+                              sizeof s_scratch + sizeof s_ring_points + sizeof s_ring_start +
+                              sizeof s_upload + sizeof s_core <=
+                          GARD_PORT_CORE_BUDGET_BYTES,
+                      core_buffers_fit_their_ram_budget);
+GARD_FW_STATIC_ASSERT(GARD_PORT_FW_BUDGET_BYTES + GARD_PORT_CORE_BUDGET_BYTES + GARD_PORT_CAN_BUDGET_BYTES +
+                              GARD_PORT_HAL_BUDGET_BYTES + GARD_PORT_STACK_BYTES <=
+                          GARD_PORT_RAM_BUDGET_BYTES,
+                      ram_budgets_add_up);
+
 gard_status_t gard_port_memory_init(gard_port_core_t **core)
 {
     gard_port_core_t *c = &s_core;
