@@ -153,6 +153,40 @@ def test_constants_and_the_pdo_configuration_read_back_as_the_eds_says(node):
             [(device_od.ENTRIES[n].index, device_od.ENTRIES[n].sub) for n in names]
 
 
+def test_the_tpdos_the_device_sends_are_what_the_eds_mapping_says(node):
+    """canopen decodes every TPDO by the EDS's mapping: the frame has the
+    mapping's length, and each mapped entry equals its SDO upload (the
+    device standing still: read before and after the frame, kept when both
+    agree; floats to 0.01 of their unit, the force being a noisy sample)."""
+    node.tpdo.read(from_od=True)
+    for k, (cob, names) in enumerate(device_od.TPDOS, start=1):
+        pdo = node.tpdo[k]
+        assert pdo.cob_id == cob
+        pdo.subscribe()
+        checked = 0
+        for _ in range(20):
+            before = [node.sdo.upload(v.index, v.subindex) for v in pdo.map]
+            assert pdo.wait_for_reception(5.0) is not None, f"TPDO{k} (0x{cob:03X}) not received"
+            frame = bytes(pdo.data)
+            after = [node.sdo.upload(v.index, v.subindex) for v in pdo.map]
+            assert len(frame) == sum(v.length for v in pdo.map) // 8, f"TPDO{k}: {frame.hex()}"
+            decoded = [v.raw for v in pdo.map]
+            for var, got, b0, b1 in zip(pdo.map, decoded, before, after):
+                if b0 != b1 and var.od.data_type != 0x0008:
+                    break                   # the device changed meanwhile: look again
+                want = struct.unpack(FMT[var.od.data_type], b1)[0]
+                if var.od.data_type == 0x0008:
+                    assert math.isclose(got, want, abs_tol=0.5 if var.index == 0x2502 else 0.01), \
+                        f"TPDO{k} {var.index:04X}:{var.subindex} {var.name}: frame {got}, SDO {want}"
+                else:
+                    assert got == want, f"TPDO{k} {var.index:04X}:{var.subindex} {var.name}: frame {got}, SDO {want}"
+            else:
+                checked += 1
+            if checked:
+                break
+        assert checked, f"TPDO{k}: the device never stood still for a frame"
+
+
 def _one(od, index):
     obj = od[index]
     if isinstance(obj, canopen.objectdictionary.ODVariable):

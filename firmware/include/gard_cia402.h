@@ -131,8 +131,8 @@ typedef struct gard_fw_cia402_drive {
                               the drives again in the next process())      */
     /* TPDO data (driver units) */
     uint16_t statusword;
-    int32_t position;      /* counts                                        */
-    int32_t velocity;      /* counts/s                                      */
+    int32_t position_counts; /* position actual (0x6064)                    */
+    int32_t velocity_cps;    /* velocity actual (0x606C), counts/s          */
     bool tpdo1_seen, tpdo2_seen;
     uint64_t tpdo1_us, tpdo2_us;
     uint32_t tpdo1_count;

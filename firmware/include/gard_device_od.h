@@ -36,7 +36,6 @@ extern "C" {
  * of every tick out (SYNC 0x080, the drives' RPDOs 0x2xx / 0x3xx + 1, 2).
  * A frame the filter lets through only costs the lookup. */
 #define GARD_FW_LINK_COB_BIT(cob) (1u << (((uint32_t)(cob) >> 1) & 31u))
-#define GARD_FW_LINK_TPDO_DLC 8u /* every TPDO carries 8 bytes */
 #define GARD_FW_LINK_HISTORY 8u
 #define GARD_FW_LINK_SDO_TIMEOUT_US 1000000u
 #define GARD_FW_LINK_HEARTBEAT_MS 100u

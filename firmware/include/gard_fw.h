@@ -177,7 +177,7 @@ typedef struct gard_fw {
     float vel_mm_s[GARD_FW_AXES];
     float enc_vel_mm_s[GARD_FW_AXES];
     uint32_t enc_count[GARD_FW_AXES];     /* TPDO1 count of the last velocity */
-    int32_t enc_pos[GARD_FW_AXES];
+    int32_t enc_pos_counts[GARD_FW_AXES]; /* TPDO1 position of that count */
     bool enc_valid[GARD_FW_AXES];
     uint64_t enc_sync_us[GARD_FW_AXES];   /* SYNC the last TPDO1 answered     */
     bool limit_raw[GARD_FW_AXES];

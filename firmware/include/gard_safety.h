@@ -71,7 +71,7 @@ typedef struct gard_fw_safety_config {
     float speed_limit_mm_s[GARD_FW_AXES]; /* command clamp (160)             */
     float accel_limit_mm_s2[GARD_FW_AXES];/* command ramp (1600)             */
     float stop_decel_mm_s2[GARD_FW_AXES]; /* braking curve before soft limits (800) */
-    float overspeed_margin;          /* fault above limit * (1 + m) (0.1)    */
+    float overspeed_margin_frac;     /* fault above limit * (1 + m) (0.1)    */
     float accel_fault_mm_s2;         /* measured accel fault (4000)          */
     uint8_t filter_ticks;            /* consecutive ticks for speed/accel (3) */
     float following_tol_mm_s;        /* following error tolerance (10)      */
@@ -157,10 +157,10 @@ int32_t gard_fw_safety_latch(gard_fw_safety_t *s, gard_fw_fault_t fault, uint64_
  * (drive fault reset). Clears filters too. EINVAL on NULL. */
 gard_status_t gard_fw_safety_reset(gard_fw_safety_t *s, uint32_t ignore);
 
-/* Highest speed toward a limit `d` mm away that still stops at it with
- * deceleration `a` after a reaction time `t_s` (the axis runs on at v for
- * t_s, then brakes): v = -a t + sqrt((a t)^2 + 2 a d), 0 for d <= 0. */
-float gard_fw_safety_stop_speed(float a, float t_s, float d);
+/* Highest speed (mm/s) toward a limit `d_mm` away that still stops at it
+ * with deceleration `a_mm_s2` after a reaction time `t_s` (the axis runs on
+ * at v for t_s, then brakes): v = -a t + sqrt((a t)^2 + 2 a d), 0 for d <= 0. */
+float gard_fw_safety_stop_speed(float a_mm_s2, float t_s, float d_mm);
 
 /* Limit/clamp one axis command: finite check, speed limit, acceleration
  * ramp from v_prev, then (when homed) the braking curve toward each limit

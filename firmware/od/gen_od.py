@@ -252,9 +252,29 @@ class OD:
         if len(set(pys)) != len(pys):
             raise DescriptionError("a py name is used twice")
         self.hooks = sorted({e.hook for e in self.entries if e.hook})
+        self._check_pdos()
         self.strings = []
         for e in self.entries:
             self._resolve(e)
+
+    def pdo_bytes(self, p: dict) -> int:
+        """The bytes of a PDO's frame: its mapped entries' sizes, in order."""
+        return sum(TYPES[self.entry(m).type][1] for m in p["map"])
+
+    def _check_pdos(self) -> None:
+        """The firmware sends and takes the PDOs from this mapping alone
+        (device_od.c reads each mapped row in a loop): every mapped entry
+        must be a fixed-size PDO entry (PDOMapping=1 in the EDS), a TPDO's
+        readable, an RPDO's writable, and a frame at most 8 bytes."""
+        for p in self.pdos:
+            for m in p["map"]:
+                e = self.entry(m)
+                if not e.pdo or TYPES[e.type][1] == 0:
+                    raise DescriptionError(f"{p['kind']} maps {m}, which is not a fixed-size pdo entry")
+                if e.access not in (("ro", "rw") if p["kind"] == "tpdo" else ("rw", "wo")):
+                    raise DescriptionError(f"{p['kind']} maps {m} ({e.access})")
+            if not 0 < self.pdo_bytes(p) <= 8:
+                raise DescriptionError(f"{p['kind']} at 0x{p['cob']:03X} maps {self.pdo_bytes(p)} bytes (1..8)")
 
     def entry(self, ref: str) -> Entry:
         m = REF.match(ref)
@@ -459,6 +479,7 @@ def c_header(od: OD) -> str:
     nr = sum(1 for p in od.pdos if p["kind"] == "rpdo")
     nt = len(od.pdos) - nr
     most = max((len(p["map"]) for p in od.pdos), default=1)
+    tpdo_bytes = max((od.pdo_bytes(p) for p in od.pdos if p["kind"] == "tpdo"), default=0)
     return f"""/* {GENERATED}
  * The object dictionary's table (gard_od.h): {n} entries in (index, sub) order;
  * the same description makes firmware/gard.eds (docs/device-od.md). */
@@ -472,6 +493,7 @@ def c_header(od: OD) -> str:
 #define GARD_OD_RPDOS {nr}u
 #define GARD_OD_TPDOS {nt}u
 #define GARD_OD_PDO_MAX_MAPPED {most}u
+#define GARD_OD_TPDO_MAX_BYTES {tpdo_bytes}u /* the longest TPDO's frame (the bus budget's worst case) */
 
 /* The handlers of computed objects, commands and domains (firmware/src/device_od.c). */
 typedef enum gard_od_hook {{
@@ -485,7 +507,7 @@ typedef enum gard_od_hook {{
 {chr(10).join(extra)}
 
 /* A PDO: its COB-ID (plus the node id when node_cob), the rows it maps in
- * frame order. */
+ * frame order (each its type's size, little-endian). */
 typedef struct gard_od_pdo {{
     uint16_t cob;
     uint8_t node_cob;
@@ -498,7 +520,58 @@ extern const char *const gard_od_strings[];
 extern const gard_od_pdo_t gard_od_rpdo[GARD_OD_RPDOS];
 extern const gard_od_pdo_t gard_od_tpdo[GARD_OD_TPDOS];
 
+struct gard_fw;
+/* TPDO k's data (k < GARD_OD_TPDOS): its mapped entries in order, each its
+ * type's size, little-endian, as an SDO upload reads them; the bytes after
+ * them 0. Writes all 8 bytes and returns the frame's length (0 for k out of
+ * range, data untouched). */
+uint32_t gard_od_tpdo_frame(const struct gard_fw *fw, uint32_t k, uint8_t data[8]);
+
 #endif /* GARD_DEVICE_OD_TABLE_H */
+"""
+
+
+def _c_tpdo_frames(od: OD) -> str:
+    """gard_od_tpdo_frame: each TPDO's frame from its mapping, written out
+    entry by entry and byte by byte (a bound member read directly, a
+    computed one through its hook), so the tick sends what 0x1A00.. and the
+    EDS say at the cost of hand-written frames (helpers would stay calls
+    at -Os)."""
+    cases = []
+    for k, p in enumerate(q for q in od.pdos if q["kind"] == "tpdo"):
+        body, at = [], 0
+        for m in p["map"]:
+            e = od.entry(m)
+            size = TYPES[e.type][1]
+            if e.bind is not None and e.value is None:
+                base, _, member = e.bind.partition(".")
+                expr = f"fw->{member}" if base == "fw" else f"fw->store.params.{member}"
+                if e.type == "R32":  # the float's IEEE bits
+                    body.append(f"        memcpy(&raw, &{expr}, 4u); /* {m} {e.name} */")
+                else:
+                    body.append(f"        raw = (uint32_t){expr}; /* {m} {e.name} */")
+            elif e.hook is not None and e.value is None:
+                body.append(f"        (void)gard_od_hook_read(fw, &gard_od_table[{e.row}u], &raw); /* {m} {e.name} */")
+            else:
+                raise DescriptionError(f"tpdo maps {m}: neither bound nor computed")
+            for b in range(size):  # little-endian, CANopen's byte order
+                shift = f" >> {8 * b}" if b else ""
+                body.append(f"        data[{at + b}] = (uint8_t)(raw{shift});")
+            at += size
+        body += [f"        data[{b}] = 0u;" for b in range(at, 8)]  # a short frame's rest: defined
+        cases.append(f"    case {k}u: /* TPDO{k + 1}: {', '.join(p['map'])} */\n" + "\n".join(body)
+                     + f"\n        return {at}u;")
+    return """/* A hook's read fails only for an empty 0x1003 entry, which no PDO maps
+ * (gen_od.py admits fixed-size readable pdo entries only). */
+uint32_t gard_od_tpdo_frame(const struct gard_fw *fw, uint32_t k, uint8_t data[8])
+{
+    uint32_t raw;
+    switch (k) {
+""" + "\n".join(cases) + """
+    default:
+        return 0u;
+    }
+}
 """
 
 
@@ -534,6 +607,7 @@ def c_source(od: OD) -> str:
 #include "device_od_table.h"
 
 #include <stddef.h>
+#include <string.h>
 
 #include "gard_fw.h"
 
@@ -558,7 +632,8 @@ const gard_od_pdo_t gard_od_rpdo[GARD_OD_RPDOS] = {{
 const gard_od_pdo_t gard_od_tpdo[GARD_OD_TPDOS] = {{
 {chr(10).join(pdos['tpdo'])}
 }};
-"""
+
+{_c_tpdo_frames(od)}"""
 
 
 # -- EDS ----------------------------------------------------------------------------

@@ -285,7 +285,7 @@ int32_t gard_fw_cia402_on_frame(gard_fw_cia402_t *m, const gard_hal_can_frame_t 
             return 1;
         }
         d->statusword = gard_co_get_u16(&f->data[0]);
-        d->position = (int32_t)gard_co_get_u32(&f->data[2]);
+        d->position_counts = (int32_t)gard_co_get_u32(&f->data[2]);
         d->tpdo1_seen = true;
         d->tpdo1_us = now_us;
         d->tpdo1_count++;
@@ -299,7 +299,7 @@ int32_t gard_fw_cia402_on_frame(gard_fw_cia402_t *m, const gard_hal_can_frame_t 
             m->rx_malformed++;
             return 1;
         }
-        d->velocity = (int32_t)gard_co_get_u32(&f->data[0]);
+        d->velocity_cps = (int32_t)gard_co_get_u32(&f->data[0]);
         d->tpdo2_seen = true;
         d->tpdo2_us = now_us;
         m->tpdo_any_seen = true;
@@ -489,130 +489,173 @@ static uint32_t drive_configure(gard_fw_cia402_t *m, gard_fw_cia402_drive_t *d,
     return n;
 }
 
+/* The frame builders below (gard_co_nmt / _sync / _heartbeat,
+ * gard_fw_cia402_rpdo1) fail only for a NULL frame, an invalid node or NMT
+ * command: `out` has room for every frame (gard_fw_cia402_process checks
+ * the cap), the nodes were checked by init and the commands are constants.
+ * Hence their results are dropped. Each step returns the frames it wrote. */
+
+/* 0. a drive that rebooted lost its configuration: everything again, once
+ * the supervisor has had the reboot (gard_fw_cia402_comm_ok false:
+ * DRIVE_COMM) for GARD_FW_CIA402_REBOOT_WAIT_US, so the stop's RPDOs reach
+ * the other drive first; past GARD_FW_CIA402_MAX_RESTARTS it fails. */
+static void restart_rebooted(gard_fw_cia402_t *m, uint64_t now_us)
+{
+    if (!configuring_or_configured(m->phase) || !(m->drive[0].rebooted || m->drive[1].rebooted) ||
+        gard_fw_elapsed_us(now_us, m->reboot_us) < GARD_FW_CIA402_REBOOT_WAIT_US) {
+        return;
+    }
+    const gard_fw_cia402_drive_t *d = m->drive[0].rebooted ? &m->drive[0] : &m->drive[1];
+    if (m->restarts >= GARD_FW_CIA402_MAX_RESTARTS) {
+        config_fail(m, d, GARD_EIO, 0u);
+        m->drive[0].rebooted = false;
+        m->drive[1].rebooted = false;
+    } else {
+        restart(m, now_us);
+        m->restarts++;
+    }
+}
+
+/* PREOP: NMT pre-operational to both drives, then the SDO lists. */
+static uint32_t config_preop(gard_fw_cia402_t *m, uint64_t now_us, gard_hal_can_frame_t *out)
+{
+    uint32_t n = 0u;
+    for (uint8_t i = 0u; i < GARD_FW_AXES; i++) {
+        (void)gard_co_nmt(&out[n++], GARD_CO_NMT_PREOPERATIONAL, m->drive[i].node);
+    }
+    m->phase = GARD_FW_CIA402_PHASE_SDO;
+    m->phase_us = now_us;
+    return n;
+}
+
+/* SDO: both drives' lists in parallel; when both are configured, NMT start
+ * and wait for their heartbeats and TPDOs afresh (STARTING). */
+static uint32_t config_sdo(gard_fw_cia402_t *m, uint64_t now_us, gard_hal_can_frame_t *out)
+{
+    uint32_t n = 0u;
+    bool all = true;
+    uint8_t i;
+    for (i = 0u; i < GARD_FW_AXES; i++) {
+        n += drive_configure(m, &m->drive[i], now_us, &out[n]);
+        all = all && m->drive[i].configured;
+    }
+    if (!all || m->phase != GARD_FW_CIA402_PHASE_SDO) { /* a failure leaves the phase */
+        return n;
+    }
+    for (i = 0u; i < GARD_FW_AXES; i++) {
+        (void)gard_co_nmt(&out[n++], GARD_CO_NMT_START, m->drive[i].node);
+        m->drive[i].hb_seen = false;
+        m->drive[i].tpdo1_seen = false;
+        m->drive[i].tpdo2_seen = false;
+    }
+    m->phase = GARD_FW_CIA402_PHASE_STARTING;
+    m->phase_us = now_us;
+    return n;
+}
+
+/* A started drive: heartbeat operational and both TPDOs seen. */
+static bool drive_started(const gard_fw_cia402_drive_t *d)
+{
+    return d->hb_seen && d->nmt_state == GARD_CO_STATE_OPERATIONAL && d->tpdo1_seen && d->tpdo2_seen;
+}
+
+/* STARTING: OPERATIONAL once both drives have started, the configuration
+ * failed (ETIMEOUT, naming the drive) after start_timeout_us. */
+static void config_starting(gard_fw_cia402_t *m, uint64_t now_us)
+{
+    if (drive_started(&m->drive[0]) && drive_started(&m->drive[1])) {
+        m->phase = GARD_FW_CIA402_PHASE_OPERATIONAL;
+        m->phase_us = now_us;
+    } else if (gard_fw_elapsed_us(now_us, m->phase_us) > m->cfg.start_timeout_us) {
+        for (uint8_t i = 0u; i < GARD_FW_AXES; i++) {
+            if (!drive_started(&m->drive[i])) {
+                config_fail(m, &m->drive[i], GARD_ETIMEOUT, 0u);
+            }
+        }
+    }
+}
+
+/* 2. RPDO1 to each drive (STARTING, OPERATIONAL): the controlword one
+ * transition toward the request (or the one fault-reset edge asked for),
+ * the target only while the drive is Operation Enabled and asked to be. */
+static uint32_t rpdos(gard_fw_cia402_t *m, gard_hal_can_frame_t *out)
+{
+    uint32_t n = 0u;
+    if (m->phase != GARD_FW_CIA402_PHASE_STARTING && m->phase != GARD_FW_CIA402_PHASE_OPERATIONAL) {
+        return 0u;
+    }
+    for (uint8_t i = 0u; i < GARD_FW_AXES; i++) {
+        gard_fw_cia402_drive_t *d = &m->drive[i];
+        gard_fw_cia402_state_t st = gard_fw_cia402_state(m, i);
+        int32_t target = 0;
+        uint16_t cw;
+        if (d->fault_reset_pending) {
+            d->fault_reset_pending = false;
+            cw = (st == GARD_FW_CIA402_FAULT) ? (uint16_t)GARD_FW_CW_FAULT_RESET
+                                              : gard_fw_cia402_controlword(st, d->request);
+        } else {
+            cw = gard_fw_cia402_controlword(st, d->request);
+        }
+        if (d->request == GARD_FW_DRIVE_ENABLE && st == GARD_FW_CIA402_OPERATION_ENABLED) {
+            target = d->target_cps;
+        }
+        d->controlword = cw;
+        (void)gard_fw_cia402_rpdo1(&out[n++], d->node, cw, target);
+    }
+    return n;
+}
+
+/* 4. our heartbeat: the boot-up first, then every own_heartbeat_ms
+ * (re-phased after a pause longer than a period). */
+static uint32_t own_heartbeat(gard_fw_cia402_t *m, uint64_t now_us, gard_hal_can_frame_t *out)
+{
+    const uint64_t period_us = (uint64_t)m->cfg.own_heartbeat_ms * 1000u;
+    if (!m->bootup_sent) {
+        (void)gard_co_heartbeat(out, m->cfg.own_node, GARD_CO_STATE_BOOTUP);
+        m->bootup_sent = true;
+        m->hb_next_us = now_us + period_us;
+        return 1u;
+    }
+    if (now_us < m->hb_next_us) {
+        return 0u;
+    }
+    (void)gard_co_heartbeat(out, m->cfg.own_node,
+                            (m->own_state != 0u) ? m->own_state : GARD_CO_STATE_OPERATIONAL);
+    m->hb_next_us += period_us;
+    if (m->hb_next_us <= now_us) { /* fell behind (long pause): re-phase */
+        m->hb_next_us = now_us + period_us;
+    }
+    return 1u;
+}
+
 int32_t gard_fw_cia402_process(gard_fw_cia402_t *m, uint64_t now_us,
                                gard_hal_can_frame_t *out, uint32_t cap)
 {
     uint32_t n = 0u;
-    uint8_t i;
     if (m == NULL || out == NULL) {
         return GARD_EINVAL;
     }
     if (cap < GARD_FW_CIA402_MAX_FRAMES) {
         return GARD_ENOMEM;
     }
-    /* The frame builders below (gard_co_nmt / _sync / _heartbeat,
-     * gard_fw_cia402_rpdo1) fail only for a NULL frame, an invalid node or
-     * NMT command: `out` has room for every frame (cap checked above), the
-     * nodes were checked by init and the commands are constants. Hence
-     * their results are dropped. */
-
-    /* 0. a drive that rebooted lost its configuration: everything again,
-     * once the supervisor has had the reboot (gard_fw_cia402_comm_ok false:
-     * DRIVE_COMM) for GARD_FW_CIA402_REBOOT_WAIT_US, so the stop's RPDOs
-     * reach the other drive first. */
-    if (configuring_or_configured(m->phase) &&
-        (m->drive[0].rebooted || m->drive[1].rebooted) &&
-        gard_fw_elapsed_us(now_us, m->reboot_us) >= GARD_FW_CIA402_REBOOT_WAIT_US) {
-        const gard_fw_cia402_drive_t *d = m->drive[0].rebooted ? &m->drive[0] : &m->drive[1];
-        if (m->restarts >= GARD_FW_CIA402_MAX_RESTARTS) {
-            config_fail(m, d, GARD_EIO, 0u);
-            m->drive[0].rebooted = false;
-            m->drive[1].rebooted = false;
-        } else {
-            restart(m, now_us);
-            m->restarts++;
-        }
-    }
-
-    /* 1. configuration */
+    restart_rebooted(m, now_us);
+    /* 1. configuration, by phase */
     switch (m->phase) {
     case GARD_FW_CIA402_PHASE_PREOP:
-        for (i = 0u; i < GARD_FW_AXES; i++) {
-            (void)gard_co_nmt(&out[n++], GARD_CO_NMT_PREOPERATIONAL, m->drive[i].node);
-        }
-        m->phase = GARD_FW_CIA402_PHASE_SDO;
-        m->phase_us = now_us;
+        n += config_preop(m, now_us, &out[n]);
         break;
-    case GARD_FW_CIA402_PHASE_SDO: {
-        bool all = true;
-        for (i = 0u; i < GARD_FW_AXES; i++) {
-            n += drive_configure(m, &m->drive[i], now_us, &out[n]);
-            all = all && m->drive[i].configured;
-        }
-        if (all && m->phase == GARD_FW_CIA402_PHASE_SDO) {
-            for (i = 0u; i < GARD_FW_AXES; i++) {
-                (void)gard_co_nmt(&out[n++], GARD_CO_NMT_START, m->drive[i].node);
-                m->drive[i].hb_seen = false;
-                m->drive[i].tpdo1_seen = false;
-                m->drive[i].tpdo2_seen = false;
-            }
-            m->phase = GARD_FW_CIA402_PHASE_STARTING;
-            m->phase_us = now_us;
-        }
+    case GARD_FW_CIA402_PHASE_SDO:
+        n += config_sdo(m, now_us, &out[n]);
         break;
-    }
-    case GARD_FW_CIA402_PHASE_STARTING: {
-        bool all = true;
-        for (i = 0u; i < GARD_FW_AXES; i++) {
-            const gard_fw_cia402_drive_t *d = &m->drive[i];
-            all = all && d->hb_seen && d->nmt_state == GARD_CO_STATE_OPERATIONAL &&
-                  d->tpdo1_seen && d->tpdo2_seen;
-        }
-        if (all) {
-            m->phase = GARD_FW_CIA402_PHASE_OPERATIONAL;
-            m->phase_us = now_us;
-        } else if (gard_fw_elapsed_us(now_us, m->phase_us) > m->cfg.start_timeout_us) {
-            for (i = 0u; i < GARD_FW_AXES; i++) {
-                const gard_fw_cia402_drive_t *d = &m->drive[i];
-                if (!(d->hb_seen && d->nmt_state == GARD_CO_STATE_OPERATIONAL && d->tpdo1_seen &&
-                      d->tpdo2_seen)) {
-                    config_fail(m, d, GARD_ETIMEOUT, 0u);
-                }
-            }
-        }
+    case GARD_FW_CIA402_PHASE_STARTING:
+        config_starting(m, now_us);
         break;
-    }
     default:
         break;
     }
-
-    /* 2. RPDO1 to each drive */
-    if (m->phase == GARD_FW_CIA402_PHASE_STARTING || m->phase == GARD_FW_CIA402_PHASE_OPERATIONAL) {
-        for (i = 0u; i < GARD_FW_AXES; i++) {
-            gard_fw_cia402_drive_t *d = &m->drive[i];
-            gard_fw_cia402_state_t st = gard_fw_cia402_state(m, i);
-            int32_t target = 0;
-            uint16_t cw;
-            if (d->fault_reset_pending) {
-                d->fault_reset_pending = false;
-                cw = (st == GARD_FW_CIA402_FAULT) ? (uint16_t)GARD_FW_CW_FAULT_RESET
-                                                  : gard_fw_cia402_controlword(st, d->request);
-            } else {
-                cw = gard_fw_cia402_controlword(st, d->request);
-            }
-            if (d->request == GARD_FW_DRIVE_ENABLE && st == GARD_FW_CIA402_OPERATION_ENABLED) {
-                target = d->target_cps;
-            }
-            d->controlword = cw;
-            (void)gard_fw_cia402_rpdo1(&out[n++], d->node, cw, target);
-        }
-    }
-
+    n += rpdos(m, &out[n]);
     /* 3. SYNC, once per tick */
     (void)gard_co_sync(&out[n++]);
-
-    /* 4. our heartbeat */
-    if (!m->bootup_sent) {
-        (void)gard_co_heartbeat(&out[n++], m->cfg.own_node, GARD_CO_STATE_BOOTUP);
-        m->bootup_sent = true;
-        m->hb_next_us = now_us + (uint64_t)m->cfg.own_heartbeat_ms * 1000u;
-    } else if (now_us >= m->hb_next_us) {
-        (void)gard_co_heartbeat(&out[n++], m->cfg.own_node,
-                                (m->own_state != 0u) ? m->own_state : GARD_CO_STATE_OPERATIONAL);
-        m->hb_next_us += (uint64_t)m->cfg.own_heartbeat_ms * 1000u;
-        if (m->hb_next_us <= now_us) { /* fell behind (long pause): re-phase */
-            m->hb_next_us = now_us + (uint64_t)m->cfg.own_heartbeat_ms * 1000u;
-        }
-    }
+    n += own_heartbeat(m, now_us, &out[n]);
     return (int32_t)n;
 }

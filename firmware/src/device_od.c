@@ -17,8 +17,8 @@
 
 /* The link's PDO timers and frames are the table's PDOs: RPDO1 the virtual
  * leading point, RPDO2 the game target (rpdo), TPDO1..5 (tpdo). */
-typedef char gard_fw_link_tpdos_match[(GARD_FW_LINK_TPDOS == GARD_OD_TPDOS) ? 1 : -1];
-typedef char gard_fw_link_rpdos_match[(GARD_FW_LINK_RPDOS == GARD_OD_RPDOS) ? 1 : -1];
+GARD_FW_STATIC_ASSERT(GARD_FW_LINK_TPDOS == GARD_OD_TPDOS, gard_fw_link_tpdos_match);
+GARD_FW_STATIC_ASSERT(GARD_FW_LINK_RPDOS == GARD_OD_RPDOS, gard_fw_link_rpdos_match);
 
 /* ---- helpers ---------------------------------------------------------- */
 
@@ -36,7 +36,7 @@ static bool schedule_fits(const gard_fw_t *fw, uint16_t heartbeat_ms, uint32_t k
     }
     can.own_heartbeat_ms = heartbeat_ms;
     return gard_bus_within_budget(gard_bus_scheduled_bits_per_s(
-        &can, fw->cfg.tick_period_us, ev, GARD_FW_LINK_TPDOS, GARD_FW_LINK_TPDO_DLC));
+        &can, fw->cfg.tick_period_us, ev, GARD_FW_LINK_TPDOS, GARD_OD_TPDO_MAX_BYTES));
 }
 
 /* 0x2503 (and TPDO4's fourth byte). */
@@ -212,13 +212,6 @@ gard_status_t gard_fw_link_init(gard_fw_t *fw)
 }
 
 /* ---- the object dictionary's hooks (gard_od.h) ---------------------------- */
-
-static void put_f(uint8_t *b, float f)
-{
-    uint32_t u;
-    memcpy(&u, &f, sizeof(u));
-    gard_co_put_u32(b, u);
-}
 
 static float get_f(const uint8_t *b)
 {
@@ -533,25 +526,15 @@ int32_t gard_fw_link_on_frame(gard_fw_t *fw, const gard_hal_can_frame_t *f, uint
     return 0;
 }
 
+/* TPDO k's frame: the generated gard_od_tpdo_frame writes the entries its
+ * mapping (0x1A00 + k, the EDS) names, so what the device sends is what the
+ * EDS and 0x1A00.. say it sends. */
 static void tpdo(const gard_fw_t *fw, uint32_t k, gard_hal_can_frame_t *f)
 {
-    const uint32_t cob = fw->link.tpdo_cob[k];
-    memset(f, 0, sizeof(*f));
-    f->id = cob;
-    f->dlc = 8u;
-    switch (k) {
-    case 0u: put_f(&f->data[0], fw->pos_mm[0]); put_f(&f->data[4], fw->pos_mm[1]); break;
-    case 1u: put_f(&f->data[0], fw->vel_mm_s[0]); put_f(&f->data[4], fw->vel_mm_s[1]); break;
-    case 2u: put_f(&f->data[0], fw->force_n[0]); put_f(&f->data[4], fw->force_n[1]); break;
-    case 4u: put_f(&f->data[0], fw->desired_mm_s[0]); put_f(&f->data[4], fw->desired_mm_s[1]); break;
-    default: /* 3: status */
-        f->data[0] = (uint8_t)fw->state;
-        f->data[1] = current_mode(fw);
-        f->data[2] = (uint8_t)fw->safety.first;
-        f->data[3] = status_flags(fw);
-        gard_co_put_u32(&f->data[4], fw->safety.latched);
-        break;
-    }
+    /* no memset: the generated frame writes all 8 data bytes, and a
+     * 16-byte memset is a library call here (~35 instructions a TPDO) */
+    f->id = fw->link.tpdo_cob[k];
+    f->dlc = (uint8_t)gard_od_tpdo_frame(fw, k, f->data);
 }
 
 int32_t gard_fw_link_tick(gard_fw_t *fw, uint64_t now_us, gard_hal_can_frame_t *out, uint32_t cap)

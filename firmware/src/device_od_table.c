@@ -2,6 +2,7 @@
 #include "device_od_table.h"
 
 #include <stddef.h>
+#include <string.h>
 
 #include "gard_fw.h"
 
@@ -980,3 +981,77 @@ const gard_od_pdo_t gard_od_tpdo[GARD_OD_TPDOS] = {
     {0x480u, 1u, 5u, {82u, 85u, 83u, 186u, 84u}}, /* 2000:1, 2000:4, 2000:2, 2503, 2000:3 */
     {0x1A0u, 0u, 2u, {188u, 189u}}, /* 2504:1, 2504:2 */
 };
+
+/* A hook's read fails only for an empty 0x1003 entry, which no PDO maps
+ * (gen_od.py admits fixed-size readable pdo entries only). */
+uint32_t gard_od_tpdo_frame(const struct gard_fw *fw, uint32_t k, uint8_t data[8])
+{
+    uint32_t raw;
+    switch (k) {
+    case 0u: /* TPDO1: 2500:1, 2500:2 */
+        memcpy(&raw, &fw->pos_mm[0], 4u); /* 2500:1 x */
+        data[0] = (uint8_t)(raw);
+        data[1] = (uint8_t)(raw >> 8);
+        data[2] = (uint8_t)(raw >> 16);
+        data[3] = (uint8_t)(raw >> 24);
+        memcpy(&raw, &fw->pos_mm[1], 4u); /* 2500:2 y */
+        data[4] = (uint8_t)(raw);
+        data[5] = (uint8_t)(raw >> 8);
+        data[6] = (uint8_t)(raw >> 16);
+        data[7] = (uint8_t)(raw >> 24);
+        return 8u;
+    case 1u: /* TPDO2: 2501:1, 2501:2 */
+        memcpy(&raw, &fw->vel_mm_s[0], 4u); /* 2501:1 x */
+        data[0] = (uint8_t)(raw);
+        data[1] = (uint8_t)(raw >> 8);
+        data[2] = (uint8_t)(raw >> 16);
+        data[3] = (uint8_t)(raw >> 24);
+        memcpy(&raw, &fw->vel_mm_s[1], 4u); /* 2501:2 y */
+        data[4] = (uint8_t)(raw);
+        data[5] = (uint8_t)(raw >> 8);
+        data[6] = (uint8_t)(raw >> 16);
+        data[7] = (uint8_t)(raw >> 24);
+        return 8u;
+    case 2u: /* TPDO3: 2502:1, 2502:2 */
+        memcpy(&raw, &fw->force_n[0], 4u); /* 2502:1 x */
+        data[0] = (uint8_t)(raw);
+        data[1] = (uint8_t)(raw >> 8);
+        data[2] = (uint8_t)(raw >> 16);
+        data[3] = (uint8_t)(raw >> 24);
+        memcpy(&raw, &fw->force_n[1], 4u); /* 2502:2 y */
+        data[4] = (uint8_t)(raw);
+        data[5] = (uint8_t)(raw >> 8);
+        data[6] = (uint8_t)(raw >> 16);
+        data[7] = (uint8_t)(raw >> 24);
+        return 8u;
+    case 3u: /* TPDO4: 2000:1, 2000:4, 2000:2, 2503, 2000:3 */
+        raw = (uint32_t)fw->state; /* 2000:1 State */
+        data[0] = (uint8_t)(raw);
+        (void)gard_od_hook_read(fw, &gard_od_table[85u], &raw); /* 2000:4 Mode */
+        data[1] = (uint8_t)(raw);
+        raw = (uint32_t)fw->safety.first; /* 2000:2 First fault */
+        data[2] = (uint8_t)(raw);
+        (void)gard_od_hook_read(fw, &gard_od_table[186u], &raw); /* 2503 Status flags */
+        data[3] = (uint8_t)(raw);
+        raw = (uint32_t)fw->safety.latched; /* 2000:3 Fault mask */
+        data[4] = (uint8_t)(raw);
+        data[5] = (uint8_t)(raw >> 8);
+        data[6] = (uint8_t)(raw >> 16);
+        data[7] = (uint8_t)(raw >> 24);
+        return 8u;
+    case 4u: /* TPDO5: 2504:1, 2504:2 */
+        memcpy(&raw, &fw->desired_mm_s[0], 4u); /* 2504:1 x */
+        data[0] = (uint8_t)(raw);
+        data[1] = (uint8_t)(raw >> 8);
+        data[2] = (uint8_t)(raw >> 16);
+        data[3] = (uint8_t)(raw >> 24);
+        memcpy(&raw, &fw->desired_mm_s[1], 4u); /* 2504:2 y */
+        data[4] = (uint8_t)(raw);
+        data[5] = (uint8_t)(raw >> 8);
+        data[6] = (uint8_t)(raw >> 16);
+        data[7] = (uint8_t)(raw >> 24);
+        return 8u;
+    default:
+        return 0u;
+    }
+}

@@ -11,6 +11,7 @@
 #define GARD_OD_RPDOS 2u
 #define GARD_OD_TPDOS 5u
 #define GARD_OD_PDO_MAX_MAPPED 5u
+#define GARD_OD_TPDO_MAX_BYTES 8u /* the longest TPDO's frame (the bus budget's worst case) */
 
 /* The handlers of computed objects, commands and domains (firmware/src/device_od.c). */
 typedef enum gard_od_hook {
@@ -154,7 +155,7 @@ typedef enum gard_od_hook {
 #define GARD_OD_STATUS_PC_HEARTBEAT_MISSING (1u << 5) /* 0x1016 on and no PC heartbeat within its time (a fault only in RUNNING) */
 
 /* A PDO: its COB-ID (plus the node id when node_cob), the rows it maps in
- * frame order. */
+ * frame order (each its type's size, little-endian). */
 typedef struct gard_od_pdo {
     uint16_t cob;
     uint8_t node_cob;
@@ -166,5 +167,12 @@ extern const gard_od_entry_t gard_od_table[GARD_OD_ENTRIES];
 extern const char *const gard_od_strings[];
 extern const gard_od_pdo_t gard_od_rpdo[GARD_OD_RPDOS];
 extern const gard_od_pdo_t gard_od_tpdo[GARD_OD_TPDOS];
+
+struct gard_fw;
+/* TPDO k's data (k < GARD_OD_TPDOS): its mapped entries in order, each its
+ * type's size, little-endian, as an SDO upload reads them; the bytes after
+ * them 0. Writes all 8 bytes and returns the frame's length (0 for k out of
+ * range, data untouched). */
+uint32_t gard_od_tpdo_frame(const struct gard_fw *fw, uint32_t k, uint8_t data[8]);
 
 #endif /* GARD_DEVICE_OD_TABLE_H */

@@ -236,10 +236,10 @@ static void measure(gard_fw_t *fw, uint64_t now_us)
         const gard_fw_axis_config_t *a = &fw->cfg.axis[i];
         const gard_fw_cia402_drive_t *d = &fw->can.drive[i];
         int32_t r;
-        fw->raw_mm[i] = a->direction * (float)d->position / a->counts_per_mm;
+        fw->raw_mm[i] = a->direction * (float)d->position_counts / a->counts_per_mm;
         fw->pos_mm[i] = fw->homing[i].homed ? fw->raw_mm[i] - fw->homing[i].zero_raw_mm
                                             : fw->raw_mm[i];
-        fw->vel_mm_s[i] = a->direction * (float)d->velocity / a->counts_per_mm;
+        fw->vel_mm_s[i] = a->direction * (float)d->velocity_cps / a->counts_per_mm;
         /* encoder velocity: the newest TPDO1 answers the last SYNC we sent
          * (the drives sample at SYNC), so the position difference spans the
          * real time between that SYNC and the one the previous velocity's
@@ -254,7 +254,7 @@ static void measure(gard_fw_t *fw, uint64_t now_us)
                     fw->sync_us > fw->enc_sync_us[i]) {
                     span = (float)gard_fw_elapsed_us(fw->sync_us, fw->enc_sync_us[i]) * 1.0e-6f;
                 }
-                fw->enc_vel_mm_s[i] = a->direction * (float)(d->position - fw->enc_pos[i]) /
+                fw->enc_vel_mm_s[i] = a->direction * (float)(d->position_counts - fw->enc_pos_counts[i]) /
                                       a->counts_per_mm / span;
             }
             if (!fw->enc_valid[i] || d->tpdo1_count != fw->enc_count[i]) {
@@ -262,7 +262,7 @@ static void measure(gard_fw_t *fw, uint64_t now_us)
             }
             fw->enc_valid[i] = true;
             fw->enc_count[i] = d->tpdo1_count;
-            fw->enc_pos[i] = d->position;
+            fw->enc_pos_counts[i] = d->position_counts;
         }
         r = gard_fw_debounce_update(&fw->limit[i],
                                     fw->hal->gpio_read(fw->hal->ctx, (uint8_t)(GARD_HAL_PIN_LIMIT_X + i)),

@@ -23,7 +23,7 @@ gard_status_t gard_fw_safety_config_default(gard_fw_safety_config_t *cfg)
         cfg->accel_limit_mm_s2[i] = 1600.0f;
         cfg->stop_decel_mm_s2[i] = 800.0f;
     }
-    cfg->overspeed_margin = 0.1f;
+    cfg->overspeed_margin_frac = 0.1f;
     cfg->accel_fault_mm_s2 = 4000.0f;
     cfg->filter_ticks = 3u;
     cfg->following_tol_mm_s = 10.0f;
@@ -52,7 +52,7 @@ gard_status_t gard_fw_safety_init(gard_fw_safety_t *s, const gard_fw_safety_conf
 {
     uint8_t i;
     if (s == NULL || cfg == NULL || cfg->tick_period_us == 0u || !pos(cfg->soft_tol_mm) ||
-        !gard_finite(cfg->overspeed_margin) || cfg->overspeed_margin < 0.0f ||
+        !gard_finite(cfg->overspeed_margin_frac) || cfg->overspeed_margin_frac < 0.0f ||
         !pos(cfg->accel_fault_mm_s2) || cfg->filter_ticks == 0u || !pos(cfg->following_tol_mm_s) ||
         !gard_finite(cfg->following_tol_frac) || cfg->following_tol_frac < 0.0f ||
         cfg->following_time_us == 0u || !pos(cfg->standstill_mm_s) ||
@@ -104,15 +104,15 @@ static float absf(float x)
     return (x < 0.0f) ? -x : x;
 }
 
-float gard_fw_safety_stop_speed(float a, float t_s, float d)
+float gard_fw_safety_stop_speed(float a_mm_s2, float t_s, float d_mm)
 {
-    float at;
-    if (!(d > 0.0f) || !(a > 0.0f) || !gard_finite(d) || !gard_finite(a) ||
+    float at_mm_s;
+    if (!(d_mm > 0.0f) || !(a_mm_s2 > 0.0f) || !gard_finite(d_mm) || !gard_finite(a_mm_s2) ||
         !gard_finite(t_s) || t_s < 0.0f) {
         return 0.0f;
     }
-    at = a * t_s;
-    return sqrtf(at * at + 2.0f * a * d) - at;
+    at_mm_s = a_mm_s2 * t_s;
+    return sqrtf(at_mm_s * at_mm_s + 2.0f * a_mm_s2 * d_mm) - at_mm_s;
 }
 
 /* Reaction time of the braking curve: one tick of latency + the drive's lag. */
@@ -178,7 +178,7 @@ static void check_overspeed(gard_fw_safety_t *s, const gard_fw_safety_input_t *i
                             findings_t *f)
 {
     const gard_fw_safety_config_t *c = &s->cfg;
-    bool over = absf(in->enc_vel_mm_s[i]) > c->speed_limit_mm_s[i] * (1.0f + c->overspeed_margin);
+    bool over = absf(in->enc_vel_mm_s[i]) > c->speed_limit_mm_s[i] * (1.0f + c->overspeed_margin_frac);
     s->overspeed_n[i] = count_run(s->overspeed_n[i], over);
     if (s->overspeed_n[i] >= c->filter_ticks) {
         f->detect |= BIT(GARD_FW_FAULT_OVERSPEED);
@@ -463,17 +463,17 @@ gard_status_t gard_fw_safety_reset(gard_fw_safety_t *s, uint32_t ignore)
 /* Highest command toward a limit `d` mm away: stops at it with deceleration
  * `a` after the reaction time T, and near it a position loop of gain
  * 1 / (4 T) (overdamped around the latency and the drive's lag). */
-static float brake_speed(const gard_fw_safety_config_t *c, float a, float d, float dt_s)
+static float brake_speed(const gard_fw_safety_config_t *c, float a_mm_s2, float d_mm, float dt_s)
 {
-    float t = brake_time(c, dt_s);
-    float v;
-    float lin;
-    if (d <= 0.0f) {
+    float t_s = brake_time(c, dt_s);
+    float v_mm_s;
+    float lin_mm_s;
+    if (d_mm <= 0.0f) {
         return 0.0f;
     }
-    v = gard_fw_safety_stop_speed(a, t, d);
-    lin = d / (4.0f * t);
-    return (lin < v) ? lin : v;
+    v_mm_s = gard_fw_safety_stop_speed(a_mm_s2, t_s, d_mm);
+    lin_mm_s = d_mm / (4.0f * t_s);
+    return (lin_mm_s < v_mm_s) ? lin_mm_s : v_mm_s;
 }
 
 gard_status_t gard_fw_safety_clamp(const gard_fw_safety_t *s, uint8_t axis, float v_req,

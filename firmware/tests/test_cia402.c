@@ -665,11 +665,11 @@ static void test_tpdo_decode_and_malformed(void)
     gard_co_put_u32(&b[2], (uint32_t)-123456);
     feed(&m, 0x182u, 6u, b, 77u);
     CHECK_EQ(m.drive[1].statusword, 0x0237);
-    CHECK_EQ(m.drive[1].position, -123456);
+    CHECK_EQ(m.drive[1].position_counts, -123456);
     CHECK_EQ(m.drive[1].tpdo1_us, 77);
     gard_co_put_u32(&b[0], (uint32_t)-320000);
     feed(&m, 0x282u, 4u, b, 78u);
-    CHECK_EQ(m.drive[1].velocity, -320000);
+    CHECK_EQ(m.drive[1].velocity_cps, -320000);
     f = mk(0x181u, 4u, b); /* too short for TPDO1 */
     CHECK_EQ(gard_fw_cia402_on_frame(&m, &f, 0u, NULL, NULL), 1);
     CHECK_EQ(m.rx_malformed, 1);
