@@ -28,8 +28,10 @@ gard_status_t gard_fw_config_default(gard_fw_config_t *cfg)
     for (i = 0u; i < GARD_FW_AXES; i++) {
         cfg->axis[i].counts_per_mm = 2000.0f;
         cfg->axis[i].direction = 1.0f;
+        /* cannot fail: cfg is not NULL and the travel a positive constant */
         (void)gard_fw_homing_config_default(&cfg->homing[i], cfg->axis[i].travel_mm);
     }
+    /* the part defaults fail only on NULL */
     (void)gard_fw_ads1232_config_default(&cfg->adc);
     cfg->force_estimator = GARD_FW_FORCE_HOLD;
     (void)gard_fw_cia402_config_default(&cfg->can);
@@ -135,6 +137,7 @@ static void enter_stop(gard_fw_t *fw, uint64_t now_us)
     }
     go(fw, GARD_FW_STATE_PROTECTIVE_STOP, now_us);
     fw->recover_us = now_us; /* a recovery of the drives only after the stop has held */
+    /* stop and abort fail only on NULL: both are members of fw */
     (void)gard_fw_motion_stop(&fw->motion);
     for (i = 0u; i < GARD_FW_AXES; i++) {
         gard_fw_homing_phase_t p = fw->homing[i].phase;
@@ -150,6 +153,8 @@ static void enter_stop(gard_fw_t *fw, uint64_t now_us)
 
 static void raise_fault(gard_fw_t *fw, gard_fw_fault_t fault, uint64_t now_us)
 {
+    /* 1 newly latched, 0 already latched: the stop follows either way;
+     * EINVAL only for a fault out of range, and `fault` is a constant */
     (void)gard_fw_safety_latch(&fw->safety, fault, now_us);
     enter_stop(fw, now_us);
 }
@@ -198,6 +203,8 @@ static void receive(gard_fw_t *fw, uint64_t now_us)
             }
             continue;
         }
+        /* 0 = not the master's either: a frame for nobody on this node,
+         * ignored like any other node's traffic */
         (void)gard_fw_cia402_on_frame(&fw->can, &f, now_us, &reply, &reply_len);
         if (reply_len != 0u) {
             send_frame(fw, &reply);
@@ -229,10 +236,10 @@ static void measure(gard_fw_t *fw, uint64_t now_us)
         const gard_fw_axis_config_t *a = &fw->cfg.axis[i];
         const gard_fw_cia402_drive_t *d = &fw->can.drive[i];
         int32_t r;
-        fw->raw_mm[i] = a->direction * (float)d->position / a->counts_per_mm;
+        fw->raw_mm[i] = a->direction * (float)d->position_counts / a->counts_per_mm;
         fw->pos_mm[i] = fw->homing[i].homed ? fw->raw_mm[i] - fw->homing[i].zero_raw_mm
                                             : fw->raw_mm[i];
-        fw->vel_mm_s[i] = a->direction * (float)d->velocity / a->counts_per_mm;
+        fw->vel_mm_s[i] = a->direction * (float)d->velocity_cps / a->counts_per_mm;
         /* encoder velocity: the newest TPDO1 answers the last SYNC we sent
          * (the drives sample at SYNC), so the position difference spans the
          * real time between that SYNC and the one the previous velocity's
@@ -247,7 +254,7 @@ static void measure(gard_fw_t *fw, uint64_t now_us)
                     fw->sync_us > fw->enc_sync_us[i]) {
                     span = (float)gard_fw_elapsed_us(fw->sync_us, fw->enc_sync_us[i]) * 1.0e-6f;
                 }
-                fw->enc_vel_mm_s[i] = a->direction * (float)(d->position - fw->enc_pos[i]) /
+                fw->enc_vel_mm_s[i] = a->direction * (float)(d->position_counts - fw->enc_pos_counts[i]) /
                                       a->counts_per_mm / span;
             }
             if (!fw->enc_valid[i] || d->tpdo1_count != fw->enc_count[i]) {
@@ -255,7 +262,7 @@ static void measure(gard_fw_t *fw, uint64_t now_us)
             }
             fw->enc_valid[i] = true;
             fw->enc_count[i] = d->tpdo1_count;
-            fw->enc_pos[i] = d->position;
+            fw->enc_pos_counts[i] = d->position_counts;
         }
         r = gard_fw_debounce_update(&fw->limit[i],
                                     fw->hal->gpio_read(fw->hal->ctx, (uint8_t)(GARD_HAL_PIN_LIMIT_X + i)),
@@ -351,7 +358,7 @@ static void supervise(gard_fw_t *fw, uint64_t now_us)
 static void start_configuring(gard_fw_t *fw, uint64_t now_us)
 {
     if (fw->need_reconfigure || fw->can.phase != GARD_FW_CIA402_PHASE_OPERATIONAL) {
-        (void)gard_fw_cia402_configure(&fw->can, now_us);
+        (void)gard_fw_cia402_configure(&fw->can, now_us); /* EINVAL only on NULL */
         fw->need_reconfigure = false;
     }
     fw->config_phase = GARD_FW_CONFIG_MASTER;
@@ -389,7 +396,7 @@ static void finish_reset(gard_fw_t *fw, uint32_t latched, uint64_t now_us)
     uint8_t i;
     if (reconf || (latched & REHOME_FAULTS) != 0u) {
         for (i = 0u; i < GARD_FW_AXES; i++) {
-            (void)gard_fw_homing_abort(&fw->homing[i]);
+            (void)gard_fw_homing_abort(&fw->homing[i]); /* EINVAL only on NULL */
         }
     }
     fw->need_reconfigure = fw->need_reconfigure || reconf;
@@ -401,7 +408,7 @@ static void finish_reset(gard_fw_t *fw, uint32_t latched, uint64_t now_us)
         fw->target_mm_s[i] = 0.0f;
     }
     if (recal) {
-        (void)gard_fw_ads1232_power_down(&fw->adc); /* restarted next tick */
+        (void)gard_fw_ads1232_power_down(&fw->adc); /* restarted next tick; EINVAL only on NULL */
         go(fw, GARD_FW_STATE_CALIBRATING, now_us);
     } else {
         start_configuring(fw, now_us);
@@ -424,15 +431,189 @@ static void recover_drives(gard_fw_t *fw, uint64_t now_us)
         gard_fw_elapsed_us(now_us, fw->recover_us) < GARD_FW_RECOVER_PERIOD_US) {
         return;
     }
-    (void)gard_fw_cia402_configure(&fw->can, now_us);
+    (void)gard_fw_cia402_configure(&fw->can, now_us); /* EINVAL only on NULL */
     fw->recover_us = now_us;
 }
 
-/* Step of the state machine: velocity request per axis and drive request. */
+/* BOOT: power the ADCs up (they are powered down from init on, so the
+ * start cannot be refused) and calibrate them. */
+static void step_boot(gard_fw_t *fw, uint64_t now_us)
+{
+    (void)gard_fw_ads1232_start(&fw->adc, now_us); /* ESTATE only when already powered */
+    go(fw, GARD_FW_STATE_CALIBRATING, now_us);
+}
+
+/* CALIBRATING: restart ADCs a reset powered down (one tick of PDWN low
+ * lies between), configure the drives once the three ADCs are tared. */
+static void step_calibrating(gard_fw_t *fw, uint64_t now_us)
+{
+    if (!fw->adc.powered) {
+        (void)gard_fw_ads1232_start(&fw->adc, now_us); /* powered down: cannot be refused */
+    } else if (gard_fw_ads1232_phase(&fw->adc) == GARD_FW_ADS1232_READY) {
+        start_configuring(fw, now_us);
+    }
+}
+
+/* The first CONFIGURING tick after the relay has settled gives each drive
+ * found in FAULT one fault-reset edge (a drive that lost its DC bus or its
+ * communication comes back faulted). */
+static void reset_faulted_drives(gard_fw_t *fw)
+{
+    uint8_t i;
+    for (i = 0u; i < GARD_FW_AXES; i++) {
+        if (drive_faulted(fw, i)) {
+            (void)gard_fw_cia402_fault_reset(&fw->can, i); /* EINVAL only for axis >= 2 */
+        }
+    }
+}
+
+/* CONFIGURING: the master's SDO configuration, then the relay (settling
+ * relay_settle_us), then enabling within enable_timeout_us: HOMING, or
+ * READY when the axes are still homed. A failed master is DRIVE_CONFIG. */
+static void step_configuring(gard_fw_t *fw, uint64_t now_us, gard_fw_drive_request_t *req)
+{
+    if (fw->can.phase == GARD_FW_CIA402_PHASE_FAILED) {
+        raise_fault(fw, GARD_FW_FAULT_DRIVE_CONFIG, now_us);
+        return;
+    }
+    if (fw->can.phase != GARD_FW_CIA402_PHASE_OPERATIONAL) {
+        return;
+    }
+    if (fw->config_phase == GARD_FW_CONFIG_MASTER) {
+        fw->config_phase = GARD_FW_CONFIG_RELAY;
+        fw->config_phase_us = now_us;
+    }
+    set_drive_enable(fw, true);
+    if (fw->config_phase == GARD_FW_CONFIG_RELAY) {
+        if (gard_fw_elapsed_us(now_us, fw->config_phase_us) < fw->cfg.relay_settle_us) {
+            return;
+        }
+        fw->config_phase = GARD_FW_CONFIG_ENABLING;
+        fw->config_phase_us = now_us;
+    }
+    if (!fw->config_reset_sent) {
+        reset_faulted_drives(fw);
+        fw->config_reset_sent = true;
+    }
+    *req = GARD_FW_DRIVE_ENABLE;
+    if (gard_fw_cia402_state(&fw->can, 0u) == GARD_FW_CIA402_OPERATION_ENABLED &&
+        gard_fw_cia402_state(&fw->can, 1u) == GARD_FW_CIA402_OPERATION_ENABLED) {
+        go(fw, both_homed(fw) ? GARD_FW_STATE_READY : GARD_FW_STATE_HOMING, now_us);
+    } else if (gard_fw_elapsed_us(now_us, fw->config_phase_us) > fw->cfg.enable_timeout_us) {
+        raise_fault(fw, GARD_FW_FAULT_DRIVE_CONFIG, now_us);
+    }
+}
+
+/* HOMING: both axes start together on gard_fw_home (or at once with
+ * auto_home) and step until both are DONE (READY) or one alarms (HOMING
+ * fault). A homing call refused for a non-finite raw position is the
+ * MOTION fault: the position the zero would come from is not trustworthy. */
+static void step_homing(gard_fw_t *fw, uint64_t now_us, float v_req[GARD_FW_AXES],
+                        gard_fw_drive_request_t *req)
+{
+    bool idle = fw->homing[0].phase == GARD_FW_HOMING_IDLE &&
+                fw->homing[1].phase == GARD_FW_HOMING_IDLE;
+    bool done = true;
+    bool refused = false;
+    uint8_t i;
+    *req = GARD_FW_DRIVE_ENABLE;
+    if (idle && (fw->cfg.auto_home || fw->home_requested)) {
+        for (i = 0u; i < GARD_FW_AXES; i++) {
+            if (gard_fw_homing_start(&fw->homing[i], fw->raw_mm[i], fw->limit_on[i], now_us) !=
+                GARD_OK) {
+                refused = true;
+            }
+        }
+        fw->home_requested = false;
+    }
+    for (i = 0u; i < GARD_FW_AXES; i++) {
+        if (gard_fw_homing_step(&fw->homing[i], fw->raw_mm[i], fw->limit_on[i], fw->limit_raw[i],
+                                now_us, &v_req[i]) != GARD_OK) {
+            refused = true; /* v_req[i] stays 0 */
+        }
+        done = done && fw->homing[i].phase == GARD_FW_HOMING_DONE;
+    }
+    if (refused) {
+        raise_fault(fw, GARD_FW_FAULT_MOTION, now_us);
+    } else if (fw->homing[0].phase == GARD_FW_HOMING_ALARM ||
+               fw->homing[1].phase == GARD_FW_HOMING_ALARM) {
+        raise_fault(fw, GARD_FW_FAULT_HOMING, now_us);
+    } else if (done) {
+        go(fw, GARD_FW_STATE_READY, now_us);
+    }
+}
+
+/* RUNNING: the dead man (a jog not refreshed within jog_timeout_us) and
+ * the PC heartbeat (0x1016) are HOST_LINK; otherwise the motion source
+ * (jog, move, c_core) gives the request, a failure of it is MOTION. */
+static void step_running(gard_fw_t *fw, uint64_t now_us, float v_req[GARD_FW_AXES],
+                         gard_fw_drive_request_t *req)
+{
+    float force_xy[GARD_FW_AXES];
+    float dt_s = (float)fw->cfg.tick_period_us * 1.0e-6f;
+    *req = GARD_FW_DRIVE_ENABLE;
+    if (fw->cfg.jog_timeout_us != 0u && fw->motion.source == GARD_FW_MOTION_JOG &&
+        gard_fw_elapsed_us(now_us, fw->jog_us) > fw->cfg.jog_timeout_us) {
+        raise_fault(fw, GARD_FW_FAULT_HOST_LINK, now_us);
+        return;
+    }
+    if (fw->link.host_missing) { /* the PC is gone (0x1016) */
+        raise_fault(fw, GARD_FW_FAULT_HOST_LINK, now_us);
+        return;
+    }
+    force_xy[0] = fw->force_n[0];
+    force_xy[1] = fw->force_n[1];
+    if (gard_fw_motion_step(&fw->motion, fw->pos_mm, fw->vel_mm_s, force_xy, dt_s, v_req,
+                            &fw->motion_flags) != GARD_OK) {
+        v_req[0] = 0.0f;
+        v_req[1] = 0.0f;
+        raise_fault(fw, GARD_FW_FAULT_MOTION, now_us);
+    }
+}
+
+/* PROTECTIVE_STOP with a reset pending on drives in FAULT: the power stage
+ * is closed first (a drive that faulted on losing its DC bus cannot clear
+ * otherwise), the drives stay disabled, one fault-reset edge after
+ * relay_settle_us, then the reset completes when both have left FAULT, or
+ * is refused at reset_deadline_us. */
+static void step_pending_reset(gard_fw_t *fw, uint64_t now_us)
+{
+    if (!fw->reset_edge_sent) {
+        if (gard_fw_elapsed_us(now_us, fw->reset_us) >= fw->cfg.relay_settle_us) {
+            reset_faulted_drives(fw);
+            fw->reset_edge_sent = true;
+        }
+    } else if (!drive_faulted(fw, 0u) && !drive_faulted(fw, 1u)) {
+        uint32_t latched = fw->safety.latched;
+        if ((persisting(fw) & BIT(GARD_FW_FAULT_HOST_LINK)) == 0u &&
+            gard_fw_safety_reset(&fw->safety, 0u) == GARD_OK) {
+            finish_reset(fw, latched, now_us);
+        } else {
+            refuse_reset(fw);
+        }
+        return;
+    }
+    if (now_us >= fw->reset_deadline_us) {
+        refuse_reset(fw);
+    }
+}
+
+/* PROTECTIVE_STOP: the drives' recovery (DRIVE_COMM with a heartbeat
+ * missing) and a pending drive fault reset; leaving it is the reset's. */
+static void step_protective_stop(gard_fw_t *fw, uint64_t now_us)
+{
+    recover_drives(fw, now_us);
+    if (fw->reset_pending) {
+        step_pending_reset(fw, now_us);
+    }
+}
+
+/* Step of the state machine: velocity request per axis and drive request.
+ * The switch only dispatches to the state's step; a state that sets no
+ * request leaves the drives disabled and the velocity 0. */
 static void step_state(gard_fw_t *fw, uint64_t now_us, float v_req[GARD_FW_AXES],
                        gard_fw_drive_request_t *req)
 {
-    uint8_t i;
     v_req[0] = 0.0f;
     v_req[1] = 0.0f;
     *req = GARD_FW_DRIVE_DISABLE;
@@ -440,141 +621,26 @@ static void step_state(gard_fw_t *fw, uint64_t now_us, float v_req[GARD_FW_AXES]
 
     switch (fw->state) {
     case GARD_FW_STATE_BOOT:
-        (void)gard_fw_ads1232_start(&fw->adc, now_us);
-        go(fw, GARD_FW_STATE_CALIBRATING, now_us);
+        step_boot(fw, now_us);
         break;
-
     case GARD_FW_STATE_CALIBRATING:
-        if (!fw->adc.powered) {
-            (void)gard_fw_ads1232_start(&fw->adc, now_us);
-        } else if (gard_fw_ads1232_phase(&fw->adc) == GARD_FW_ADS1232_READY) {
-            start_configuring(fw, now_us);
-        }
+        step_calibrating(fw, now_us);
         break;
-
     case GARD_FW_STATE_CONFIGURING:
-        if (fw->can.phase == GARD_FW_CIA402_PHASE_FAILED) {
-            raise_fault(fw, GARD_FW_FAULT_DRIVE_CONFIG, now_us);
-            break;
-        }
-        if (fw->can.phase != GARD_FW_CIA402_PHASE_OPERATIONAL) {
-            break;
-        }
-        if (fw->config_phase == GARD_FW_CONFIG_MASTER) {
-            fw->config_phase = GARD_FW_CONFIG_RELAY;
-            fw->config_phase_us = now_us;
-        }
-        set_drive_enable(fw, true);
-        if (fw->config_phase == GARD_FW_CONFIG_RELAY) {
-            if (gard_fw_elapsed_us(now_us, fw->config_phase_us) < fw->cfg.relay_settle_us) {
-                break;
-            }
-            fw->config_phase = GARD_FW_CONFIG_ENABLING;
-            fw->config_phase_us = now_us;
-        }
-        if (!fw->config_reset_sent) {
-            for (i = 0u; i < GARD_FW_AXES; i++) {
-                if (drive_faulted(fw, i)) {
-                    (void)gard_fw_cia402_fault_reset(&fw->can, i);
-                }
-            }
-            fw->config_reset_sent = true;
-        }
-        *req = GARD_FW_DRIVE_ENABLE;
-        if (gard_fw_cia402_state(&fw->can, 0u) == GARD_FW_CIA402_OPERATION_ENABLED &&
-            gard_fw_cia402_state(&fw->can, 1u) == GARD_FW_CIA402_OPERATION_ENABLED) {
-            go(fw, both_homed(fw) ? GARD_FW_STATE_READY : GARD_FW_STATE_HOMING, now_us);
-        } else if (gard_fw_elapsed_us(now_us, fw->config_phase_us) > fw->cfg.enable_timeout_us) {
-            raise_fault(fw, GARD_FW_FAULT_DRIVE_CONFIG, now_us);
-        }
+        step_configuring(fw, now_us, req);
         break;
-
-    case GARD_FW_STATE_HOMING: {
-        bool idle = fw->homing[0].phase == GARD_FW_HOMING_IDLE &&
-                    fw->homing[1].phase == GARD_FW_HOMING_IDLE;
-        bool done = true;
-        *req = GARD_FW_DRIVE_ENABLE;
-        if (idle && (fw->cfg.auto_home || fw->home_requested)) {
-            for (i = 0u; i < GARD_FW_AXES; i++) {
-                (void)gard_fw_homing_start(&fw->homing[i], fw->raw_mm[i], fw->limit_on[i], now_us);
-            }
-            fw->home_requested = false;
-        }
-        for (i = 0u; i < GARD_FW_AXES; i++) {
-            (void)gard_fw_homing_step(&fw->homing[i], fw->raw_mm[i], fw->limit_on[i],
-                                      fw->limit_raw[i], now_us, &v_req[i]);
-            done = done && fw->homing[i].phase == GARD_FW_HOMING_DONE;
-        }
-        if (fw->homing[0].phase == GARD_FW_HOMING_ALARM ||
-            fw->homing[1].phase == GARD_FW_HOMING_ALARM) {
-            raise_fault(fw, GARD_FW_FAULT_HOMING, now_us);
-        } else if (done) {
-            go(fw, GARD_FW_STATE_READY, now_us);
-        }
+    case GARD_FW_STATE_HOMING:
+        step_homing(fw, now_us, v_req, req);
         break;
-    }
-
     case GARD_FW_STATE_READY:
-        *req = GARD_FW_DRIVE_ENABLE;
+        *req = GARD_FW_DRIVE_ENABLE; /* target 0, ramped down by the clamp */
         break;
-
-    case GARD_FW_STATE_RUNNING: {
-        float force_xy[GARD_FW_AXES];
-        float dt = (float)fw->cfg.tick_period_us * 1.0e-6f;
-        *req = GARD_FW_DRIVE_ENABLE;
-        if (fw->cfg.jog_timeout_us != 0u && fw->motion.source == GARD_FW_MOTION_JOG &&
-            gard_fw_elapsed_us(now_us, fw->jog_us) > fw->cfg.jog_timeout_us) {
-            raise_fault(fw, GARD_FW_FAULT_HOST_LINK, now_us);
-            break;
-        }
-        if (fw->link.host_missing) { /* the PC is gone (0x1016) */
-            raise_fault(fw, GARD_FW_FAULT_HOST_LINK, now_us);
-            break;
-        }
-        force_xy[0] = fw->force_n[0];
-        force_xy[1] = fw->force_n[1];
-        if (gard_fw_motion_step(&fw->motion, fw->pos_mm, fw->vel_mm_s, force_xy, dt, v_req,
-                                &fw->motion_flags) != GARD_OK) {
-            v_req[0] = 0.0f;
-            v_req[1] = 0.0f;
-            raise_fault(fw, GARD_FW_FAULT_MOTION, now_us);
-        }
+    case GARD_FW_STATE_RUNNING:
+        step_running(fw, now_us, v_req, req);
         break;
-    }
-
     case GARD_FW_STATE_PROTECTIVE_STOP:
-        recover_drives(fw, now_us);
-        if (!fw->reset_pending) {
-            break;
-        }
-        /* Drive fault reset: the power stage is closed first (a drive that
-         * faulted on losing its DC bus cannot clear otherwise), the drives
-         * stay disabled, then one fault-reset edge, then wait for them to
-         * leave FAULT. */
-        if (!fw->reset_edge_sent) {
-            if (gard_fw_elapsed_us(now_us, fw->reset_us) >= fw->cfg.relay_settle_us) {
-                for (i = 0u; i < GARD_FW_AXES; i++) {
-                    if (drive_faulted(fw, i)) {
-                        (void)gard_fw_cia402_fault_reset(&fw->can, i);
-                    }
-                }
-                fw->reset_edge_sent = true;
-            }
-        } else if (!drive_faulted(fw, 0u) && !drive_faulted(fw, 1u)) {
-            uint32_t latched = fw->safety.latched;
-            if ((persisting(fw) & BIT(GARD_FW_FAULT_HOST_LINK)) == 0u &&
-                gard_fw_safety_reset(&fw->safety, 0u) == GARD_OK) {
-                finish_reset(fw, latched, now_us);
-            } else {
-                refuse_reset(fw);
-            }
-            break;
-        }
-        if (now_us >= fw->reset_deadline_us) {
-            refuse_reset(fw);
-        }
+        step_protective_stop(fw, now_us);
         break;
-
     default:
         break;
     }
@@ -656,6 +722,9 @@ gard_status_t gard_fw_tick(gard_fw_t *fw)
 
     /* 1-2. inputs */
     receive(fw, now);
+    /* both keep their results for later in the tick: host_missing (read
+     * by step_running), the samples (read by measure); the poll's EINVAL
+     * is for NULL only */
     (void)gard_fw_link_host_check(&fw->link, now);
     (void)gard_fw_ads1232_poll(&fw->adc, now);
     measure(fw, now);
@@ -713,6 +782,7 @@ gard_status_t gard_fw_tick(gard_fw_t *fw)
 
     /* 6. outputs: RPDO + SYNC + heartbeat, power stage */
     for (i = 0u; i < GARD_FW_AXES; i++) {
+        /* EINVAL only for NULL, an axis >= 2 or a request outside the enum */
         (void)gard_fw_cia402_command(&fw->can, i, req, to_counts(&fw->cfg.axis[i], fw->target_mm_s[i]));
     }
     n = gard_fw_cia402_process(&fw->can, now, frames, GARD_FW_CIA402_MAX_FRAMES);
@@ -750,7 +820,7 @@ gard_status_t gard_fw_poll(gard_fw_t *fw)
     }
     now = fw->hal->now_us(fw->hal->ctx);
     receive(fw, now);
-    (void)gard_fw_ads1232_poll(&fw->adc, now);
+    (void)gard_fw_ads1232_poll(&fw->adc, now); /* samples kept for the tick; EINVAL only on NULL */
     return GARD_OK;
 }
 
@@ -768,7 +838,7 @@ gard_status_t gard_fw_home(gard_fw_t *fw)
         }
     } else if (fw->state == GARD_FW_STATE_READY) {
         for (i = 0u; i < GARD_FW_AXES; i++) {
-            (void)gard_fw_homing_abort(&fw->homing[i]);
+            (void)gard_fw_homing_abort(&fw->homing[i]); /* EINVAL only on NULL */
         }
         go(fw, GARD_FW_STATE_HOMING, fw->hal->now_us(fw->hal->ctx));
     } else {
@@ -787,7 +857,10 @@ gard_status_t gard_fw_jog(gard_fw_t *fw, float vx_mm_s, float vy_mm_s)
         !both_homed(fw)) {
         return GARD_ESTATE;
     }
-    (void)gard_fw_motion_set_jog(&fw->motion, vx_mm_s, vy_mm_s);
+    const gard_status_t st = gard_fw_motion_set_jog(&fw->motion, vx_mm_s, vy_mm_s);
+    if (st != GARD_OK) {
+        return st;
+    }
     fw->jog_us = fw->hal->now_us(fw->hal->ctx);
     if (fw->state == GARD_FW_STATE_READY) {
         go(fw, GARD_FW_STATE_RUNNING, fw->jog_us);
@@ -862,11 +935,11 @@ gard_status_t gard_fw_halt(gard_fw_t *fw)
         return GARD_EINVAL;
     }
     if (fw->state == GARD_FW_STATE_RUNNING) {
-        (void)gard_fw_motion_stop(&fw->motion);
+        (void)gard_fw_motion_stop(&fw->motion); /* EINVAL only on NULL */
         go(fw, GARD_FW_STATE_READY, fw->hal->now_us(fw->hal->ctx));
     } else if (fw->state == GARD_FW_STATE_HOMING) {
         for (i = 0u; i < GARD_FW_AXES; i++) {
-            (void)gard_fw_homing_abort(&fw->homing[i]);
+            (void)gard_fw_homing_abort(&fw->homing[i]); /* EINVAL only on NULL */
         }
         fw->home_requested = false;
     }
@@ -909,7 +982,7 @@ gard_status_t gard_fw_reset_fault(gard_fw_t *fw)
         return GARD_OK;
     }
     now = fw->hal->now_us(fw->hal->ctx);
-    (void)gard_fw_link_host_check(&fw->link, now);
+    (void)gard_fw_link_host_check(&fw->link, now); /* refreshes host_missing for persisting() */
     if ((persisting(fw) & ~BIT(GARD_FW_FAULT_DRIVE_FAULT)) != 0u) {
         fw->last_reset = GARD_ESTATE;
         fw->reset_refused = persisting(fw);
@@ -921,7 +994,7 @@ gard_status_t gard_fw_reset_fault(gard_fw_t *fw)
      * drive it then finds in FAULT: its last statusword is stale, and
      * without RPDOs no fault-reset edge could be sent from here. */
     for (i = 0u; i < GARD_FW_AXES; i++) {
-        (void)gard_fw_cia402_clear_emcy(&fw->can, i);
+        (void)gard_fw_cia402_clear_emcy(&fw->can, i); /* EINVAL only for NULL or axis >= 2 */
         drive_reset = drive_reset || drive_faulted(fw, i);
         fresh = fresh && gard_fw_cia402_comm_ok(&fw->can, i, now);
     }
