@@ -657,8 +657,8 @@ class GardDevice:
         CRC-16 over the transfer), else segmented."""
         data = encode_map(mrm) if data is None else data
         self.wait_commit(raise_refused=False)  # an MCU takes one commit at a time
-        self.set("upload_width", mrm.width)
-        self.set("upload_height", mrm.height)
+        self.set("upload_width_cells", mrm.width)
+        self.set("upload_height_cells", mrm.height)
         self.set("upload_res_mm", mrm.res_mm)
         self.set("upload_origin_x_mm", mrm.origin_mm[0])
         self.set("upload_origin_y_mm", mrm.origin_mm[1])
@@ -683,7 +683,7 @@ class GardDevice:
         self._wait_queued("commit_status", "map commit", timeout_s, raise_refused, 0.005)
 
     def map_info(self) -> dict:
-        return {"width": self.get("map_width"), "height": self.get("map_height"),
+        return {"width": self.get("map_width_cells"), "height": self.get("map_height_cells"),
                 "res_mm": self.get("map_res_mm"), "crc": self.get("map_crc"),
                 "generation": self.get("map_generation")}
 

@@ -97,8 +97,8 @@ typedef enum gard_od_hook {
 #define GARD_OD_ROW_SOFT_MIN_Y_MM 133u /* 2201:4 Soft min y */
 #define GARD_OD_ROW_SOFT_MAX_X_MM 134u /* 2201:5 Soft max x */
 #define GARD_OD_ROW_SOFT_MAX_Y_MM 135u /* 2201:6 Soft max y */
-#define GARD_OD_ROW_MAP_WIDTH 137u /* 2300:1 Width */
-#define GARD_OD_ROW_MAP_HEIGHT 138u /* 2300:2 Height */
+#define GARD_OD_ROW_MAP_WIDTH_CELLS 137u /* 2300:1 Width */
+#define GARD_OD_ROW_MAP_HEIGHT_CELLS 138u /* 2300:2 Height */
 #define GARD_OD_ROW_MAP_RES_MM 139u /* 2300:3 Resolution */
 #define GARD_OD_ROW_MAP_ORIGIN_X_MM 140u /* 2300:4 Origin x */
 #define GARD_OD_ROW_MAP_ORIGIN_Y_MM 141u /* 2300:5 Origin y */
@@ -106,8 +106,8 @@ typedef enum gard_od_hook {
 #define GARD_OD_ROW_MAP_GENERATION 143u /* 2300:7 Generation */
 #define GARD_OD_ROW_MAP_TILES_USED 144u /* 2300:8 Tiles used */
 #define GARD_OD_ROW_MAP_TILE_CAPACITY 145u /* 2300:9 Tile capacity */
-#define GARD_OD_ROW_UPLOAD_WIDTH 147u /* 2310:1 Width */
-#define GARD_OD_ROW_UPLOAD_HEIGHT 148u /* 2310:2 Height */
+#define GARD_OD_ROW_UPLOAD_WIDTH_CELLS 147u /* 2310:1 Width */
+#define GARD_OD_ROW_UPLOAD_HEIGHT_CELLS 148u /* 2310:2 Height */
 #define GARD_OD_ROW_UPLOAD_RES_MM 149u /* 2310:3 Resolution */
 #define GARD_OD_ROW_UPLOAD_ORIGIN_X_MM 150u /* 2310:4 Origin x */
 #define GARD_OD_ROW_UPLOAD_ORIGIN_Y_MM 151u /* 2310:5 Origin y */
