@@ -12,7 +12,7 @@ bits.
 
 Between the motor (whose angle the encoder measures) and the handle sit the
 screw's transmission errors (all zero by default, the ``ideal`` plant; the
-``hardware`` plant of :mod:`emulator.plant` sets them from datasheets):
+``hardware`` plant of :mod:`gard_emulator.plant` sets them from datasheets):
 
 * lead error: the carriage travels ``motor_mm + e(motor_mm)``, a straight
   representative travel error (``lead_error_um_per_300mm``) plus a

@@ -9,7 +9,7 @@ reads, heartbeat) with no control computation, so the figure is the
 emulator's own cost.  Pass ``master_factory`` to measure another
 controller, e.g. the pure-Python test master in tests/emulator/master.py.
 
-Run ``python -m emulator.bench`` for a JSON report; ``--master
+Run ``python -m gard_emulator.bench`` for a JSON report; ``--master
 tests/emulator/emu_master.py:bench_master`` adds the figure for the rig driven
 by the pure-Python test master.
 """
@@ -196,7 +196,7 @@ def report(emulated_s: float = 10.0, master: Optional[str] = None) -> Dict[str, 
 
 
 def main(argv=None) -> None:
-    ap = argparse.ArgumentParser(prog="python -m emulator.bench", description=__doc__.splitlines()[0])
+    ap = argparse.ArgumentParser(prog="python -m gard_emulator.bench", description=__doc__.splitlines()[0])
     ap.add_argument("--seconds", type=float, default=10.0, help="emulated seconds per measurement")
     ap.add_argument("--master", help="also measure a controller: 'file.py:factory' taking the rig")
     args = ap.parse_args(argv)

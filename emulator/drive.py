@@ -23,7 +23,7 @@ The motor model.  The drive runs its own loop every ``loop_us`` (default
   open) the motor coasts to rest at ``coast_decel_rev_s2``.
 
 That lag is the ``ideal`` plant.  ``velocity_loop="pi"`` (the ``hardware``
-plant, emulator.plant) replaces it with what a commercial drive does: a PI
+plant, gard_emulator.plant) replaces it with what a commercial drive does: a PI
 velocity loop on the motor's inertia, gains designed for ``bandwidth_hz``,
 its torque clamped at the torque limit (conditional-integration anti-windup),
 the demand slewed at the acceleration limit, and the disturbance torques it

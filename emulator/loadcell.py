@@ -7,7 +7,7 @@ also has a zero balance (bridge offset, drawn per cell within
 ``zero_balance_fs`` of full scale: the firmware's tare removes it), a
 sensitivity tolerance and, optionally, cross-talk between axes.
 
-The ``hardware`` plant (emulator.plant) adds what a low-cost cell read next to
+The ``hardware`` plant (gard_emulator.plant) adds what a low-cost cell read next to
 two motor drives shows: white noise on each bridge (``noise_fs_rms`` of the
 rated output, a new value every ``noise_hold_us``) and a zero drift (creep and
 warm-up, a rate drawn per axis within ``drift_fs_per_30min``), besides the

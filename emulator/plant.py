@@ -183,7 +183,7 @@ def parse(spec: str) -> Plant:
 
 
 def rig_config(plant, seed: int = 0, **overrides):
-    """The :class:`emulator.rig.RigConfig` of ``plant`` (a spec or a :class:`Plant`) for ``seed``."""
+    """The :class:`gard_emulator.rig.RigConfig` of ``plant`` (a spec or a :class:`Plant`) for ``seed``."""
     from .rig import RigConfig
 
     p = parse(plant) if isinstance(plant, str) else plant

@@ -63,7 +63,7 @@ class RigConfig:
     adc: ADS1232Config = field(default_factory=ADS1232Config)
     loadcell: LoadCellConfig = field(default_factory=LoadCellConfig)
     gantry: GantryConfig = field(default_factory=GantryConfig)
-    plant: str = "ideal"               # the profile these settings came from (emulator.plant), for reports
+    plant: str = "ideal"               # the profile these settings came from (gard_emulator.plant), for reports
     controller_rx_depth: int = 64      # frames the controller's CAN receive FIFO holds
     # its transmit queues (firmware/include/gard_hal.h), a FIFO each with its own space, a
     # mailbox each: CONTROL (SYNC, RPDOs, NMT, SDO client, EMCY), HEARTBEAT, SERVICE (SDO

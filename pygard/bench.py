@@ -323,8 +323,8 @@ def hil_realtime_factor(seconds: float = 10.0, seed: int = 1) -> dict:
     pin-level ADS1232s and a patient pulling the handle round a circle."""
     import math
 
-    from emulator.patient import SpringHand
-    from emulator.rig import Rig, RigConfig
+    from gard_emulator.patient import SpringHand
+    from gard_emulator.rig import Rig, RigConfig
 
     from .hil import EmulatedDevice
 

@@ -788,7 +788,7 @@ class EmulatedBench:
 
     def __init__(self, controller, channel: str = "gard", factor: float = 5.0, seed: int = 1, patient=None,
                  all_frames: bool = False, mcu: bool = False):
-        from emulator.rig import Rig, RigConfig
+        from gard_emulator.rig import Rig, RigConfig
 
         from .hil import EmulatedDevice
 
@@ -891,7 +891,7 @@ class VirtualBench:
 
     def __init__(self, controller, seed: int = 1, patient=None, mcu: bool = False, rig_config=None,
                  device_class=None):
-        from emulator.rig import Rig, RigConfig
+        from gard_emulator.rig import Rig, RigConfig
 
         from .hil import EmulatedDevice
 

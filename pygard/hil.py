@@ -1,7 +1,7 @@
 """Hardware-in-the-loop: the C firmware (host port) on the emulated device.
 
 :class:`EmulatedDevice` builds the firmware's host port (firmware/port/host)
-over an :class:`emulator.rig.Rig`: every HAL call of the firmware becomes a
+over an :class:`gard_emulator.rig.Rig`: every HAL call of the firmware becomes a
 call into the rig (GPIO pins of the ADS1232s and switches, CAN frames to the
 CiA 402 drives, virtual time), and the rig's clock calls ``gard_fw_tick`` at
 1 kHz. The c_core controller the firmware runs is an ordinary
@@ -18,7 +18,7 @@ from typing import Optional
 
 import numpy as np
 
-from emulator import contract
+from gard_emulator import contract
 
 from ._gard import ffi, lib
 from . import names, telemetry
@@ -167,7 +167,7 @@ class EmulatedDevice:
         lib.gard_host_port_init(self.port, self._handle)
         self.cfg = ffi.new("gard_fw_config_t *")
         check(lib.gard_fw_config_default(self.cfg), "gard_fw_config_default")
-        # The emulated drives' velocity loop is a first-order lag (emulator.drive,
+        # The emulated drives' velocity loop is a first-order lag (gard_emulator.drive,
         # velocity_tau_us): the firmware is configured for the drives it runs with.
         self.cfg.drive_lag_us = int(rig.config.drive.velocity_tau_us)
         for key, value in (config or {}).items():

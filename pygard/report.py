@@ -3,7 +3,7 @@
 Runs the bundled scenarios (scenarios/*.toml) on the emulated device — the C
 firmware with the c_core controller, CiA 402 drives, ADS1232s, switches and a
 patient model in virtual time — on the ``ideal`` plant and on the
-``hardware`` plant (emulator.plant: the paper's parts with datasheet
+``hardware`` plant (gard_emulator.plant: the paper's parts with datasheet
 imperfections), and for the error budget on ``ideal+<imperfection>`` for each
 imperfection alone. It writes ``report.md`` with PNG plots, a table of our
 figures on both plants beside the paper's, in the paper's metric, and the
@@ -31,7 +31,7 @@ from pathlib import Path
 
 import numpy as np
 
-from emulator import plant as P
+from gard_emulator import plant as P
 
 from . import experiments as E
 from . import outputs, progress, resources
@@ -736,7 +736,7 @@ def _write(rows, results, plants, budget_plants, out: Path, seconds: float, via:
         "Each scenario (`scenarios/*.toml`) ran on the emulated device: the C firmware with the",
         "c_core controller at 1 kHz, two CiA 402 drives on CAN, three pin-level ADS1232s on the",
         "load cell (80 SPS), home switches and a patient model, in virtual time, " + how + ".",
-        "Plants (emulator.plant, docs/emulator.md): **ideal** (first-order 2 ms drive lag, exact",
+        "Plants (gard_emulator.plant, docs/emulator.md): **ideal** (first-order 2 ms drive lag, exact",
         "mechanics) and **hardware** (" + "; ".join(i.what for i in P.IMPERFECTIONS.values()) + ").",
         "The metric is the paper's: the distance to the permitted area when outside it, averaged",
         "over all samples, on the positions the paper measured (the firmware's, from the motor",
@@ -746,7 +746,7 @@ def _write(rows, results, plants, budget_plants, out: Path, seconds: float, via:
     ]
     md += findings(rows, plants, budget_plants, run_line(results, seconds, jobs, via, plants, budget_plants),
                    pngs)
-    md += ["## Drives identified (x axis, `emulator.plant.identify`)",
+    md += ["## Drives identified (x axis, `gard_emulator.plant.identify`)",
            "",
            "| plant | loop bandwidth (Hz) | 0x606C lag behind a ramp (us) | extra stopping lag (ms) |",
            "|---|---|---|---|"]
@@ -756,7 +756,7 @@ def _write(rows, results, plants, budget_plants, out: Path, seconds: float, via:
     md += ["",
            "The device configuration follows them: the firmware's drive-lag feed-forward is the",
            "ramp lag, and the stopping guard's lag_s keeps its margin over the ideal drive's",
-           "(emulator.plant.device_settings): " + "; ".join(
+           "(gard_emulator.plant.device_settings): " + "; ".join(
                f"{p}: {P.device_settings(P.parse(p))}" for p in plants) + ".",
            "",
            *[f"![{n[:-4]}]({n})" for n in pngs if n != "error_budget.png"],

@@ -10,7 +10,7 @@ not a whole number — or out of its range is refused with its key path):
     name = "powered-circle"            # required
     seed = 1                           # whole number 0 .. 2^32 - 1
     duration_s = 20.0                  # required: time in the mode, (0, 3600] s
-    plant = "ideal"                    # the emulated plant (emulator.plant): "ideal", "hardware",
+    plant = "ideal"                    # the emulated plant (gard_emulator.plant): "ideal", "hardware",
                                        #   or a profile with +name / -name imperfections
 
     [map]                              # required: exactly one source
@@ -55,7 +55,7 @@ not a whole number — or out of its range is refused with its key path):
     tremor_n = 0.0
     noise_n = 0.0                      # injected load-cell noise (Table 3): uniform +-N per axis
 
-    [[faults]]                         # any emulator.faults class, at a time after the mode starts
+    [[faults]]                         # any gard_emulator.faults class, at a time after the mode starts
     kind = "CanDrop"
     at_s = 1.0
     until_s = 1.5
@@ -139,7 +139,7 @@ def _workspace_true(v, path):
 
 
 def _plant_spec(v, path):
-    from emulator import plant as P
+    from gard_emulator import plant as P
 
     if not isinstance(v, str):
         raise S.Refusal(path, f"must be a plant profile (text), got {S.show(v)}")
@@ -160,14 +160,14 @@ def set_plant(sc: dict, spec: str) -> None:
 
 
 def plant_of(sc: dict):
-    """The scenario's plant (emulator.plant.Plant), "ideal" unless it says otherwise."""
-    from emulator import plant as P
+    """The scenario's plant (gard_emulator.plant.Plant), "ideal" unless it says otherwise."""
+    from gard_emulator import plant as P
 
     return P.parse(sc.get("plant", "ideal"))
 
 
 def _fault_kind(v, path):
-    from emulator import faults as F
+    from gard_emulator import faults as F
 
     S.Str(choices=sorted(F.KINDS)).check(v, path)
     return v
@@ -364,7 +364,7 @@ def validate(sc: dict, where: str = "scenario") -> None:
 
 def make_fault(f: dict, where: str = "[[faults]]"):
     """The emulator fault a [[faults]] entry describes (both runners)."""
-    from emulator import faults as F
+    from gard_emulator import faults as F
 
     cls = F.KINDS.get(f["kind"])
     if cls is None:
@@ -405,9 +405,9 @@ class Built:
 
 def _params(sc: dict) -> ControlParams:
     """The controller parameters: the device's workspace limits and the plant's
-    stopping-guard lag (emulator.plant.device_settings), then the scenario's
+    stopping-guard lag (gard_emulator.plant.device_settings), then the scenario's
     [params]; the C core's refusal names the field."""
-    from emulator import plant as P
+    from gard_emulator import plant as P
 
     lag = P.device_settings(plant_of(sc), int(sc.get("seed", 1)))["lag_s"]
     params = ControlParams(**{"workspace_min_mm": (5.0, 5.0), "workspace_max_mm": (645.0, 545.0),
@@ -481,7 +481,7 @@ def build(sc: dict) -> Built:
 
 def make_patient(sc: dict, built: Built, t0_s: float):
     """The emulator patient model of a scenario, its time starting at t0_s."""
-    from emulator import patient as P
+    from gard_emulator import patient as P
 
     p = sc.get("patient", {})
     kind = p.get("kind", "none")
@@ -566,13 +566,13 @@ class Booted:
 
 
 def boot(plant, seed: int) -> Booted:
-    """The emulated device of ``plant`` (an emulator.plant.Plant) and ``seed``: powered up,
+    """The emulated device of ``plant`` (a gard_emulator.plant.Plant) and ``seed``: powered up,
     booted, homed and moved to READY_MM, with no controller attached. Everything in it is a
     function of (plant, seed) alone — no scenario reaches it — so ``gard report`` boots it once
     per plant and starts each of its runs from a copy (a fork, pygard.report); ``run`` boots it
     for each run. The two give the same run, bit for bit (tests/test_report.py)."""
-    from emulator import plant as P
-    from emulator.rig import Rig
+    from gard_emulator import plant as P
+    from gard_emulator.rig import Rig
 
     from .hil import EmulatedDevice
 

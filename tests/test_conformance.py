@@ -321,7 +321,7 @@ def test_boot_up_after_every_kind_of_reset(virtual, command):
 
 
 def test_no_emcy_while_stopped_and_the_fault_is_told_on_leaving_it(virtual):
-    from emulator.faults import DriverFault
+    from gard_emulator.faults import DriverFault
 
     n, seen = virtual, []
     n.emcy.add_callback(seen.append)

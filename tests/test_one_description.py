@@ -6,7 +6,7 @@ import dataclasses
 import numpy as np
 import pytest
 
-from emulator import contract
+from gard_emulator import contract
 from pygard import device, hil, names
 from pygard._gard import ffi, lib
 from pygard.core import FLAGS, MODES, ControlParams, flag_names
@@ -112,7 +112,7 @@ def test_both_scenario_fault_checks_refuse_what_is_no_fault_kind(kind):
 
 
 def test_every_fault_kind_passes_both_checks():
-    from emulator import faults
+    from gard_emulator import faults
     from pygard import scenario
 
     for kind in faults.KINDS:

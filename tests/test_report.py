@@ -8,7 +8,7 @@ import re
 import numpy as np
 import pytest
 
-from emulator import plant as P
+from gard_emulator import plant as P
 from pygard import report as R
 from pygard import scenario
 from pygard.cli import main

@@ -15,6 +15,7 @@ import subprocess
 import sys
 import sysconfig
 import venv
+import zipfile
 from pathlib import Path
 
 import pytest
@@ -59,6 +60,15 @@ def test_the_build_prints_no_warning(built):
     assert not bad, "\n".join(lines[:20])
 
 
+def test_the_wheel_holds_the_emulator_under_the_projects_name(built):
+    """The emulator/ folder installs as gard_emulator: no top-level package with a name
+    as plain as `emulator`, which any other project could install too."""
+    _, wheel = built
+    tops = {n.split("/", 1)[0] for n in zipfile.ZipFile(wheel).namelist() if "/" in n}
+    assert "gard_emulator" in tops and "emulator" not in tops, sorted(tops)
+    assert {t for t in tops if not t.endswith((".dist-info", ".data"))} == {"pygard", "gard_emulator"}, sorted(tops)
+
+
 @pytest.fixture(scope="module")
 def installed(built, tmp_path_factory):
     """A fresh venv holding the wheel; the .venv's site-packages on its path
@@ -96,7 +106,11 @@ ctrl.set_mode("transparent", (0.0, 0.0))
 for _ in range(20):
     vel, status = ctrl.step((0.0, 0.0), (0.0, 0.0), (10.0, 0.0), 0.001)
 import pygard._gard
-print(json.dumps({"pygard": str(root), "so": str(pathlib.Path(pygard._gard.__file__).resolve()), "eds": str(EDS),
+import gard_emulator
+rig = gard_emulator.Rig(gard_emulator.RigConfig(seed=1))
+rig.run_for(1000)
+print(json.dumps({"emulator": str(pathlib.Path(gard_emulator.__file__).resolve()), "rig_us": rig.now_us(),
+                  "pygard": str(root), "so": str(pathlib.Path(pygard._gard.__file__).resolve()), "eds": str(EDS),
                   "objects": len(od), "heartbeat": od[0x1017].default, "scenario": sc["name"],
                   "scenarios": resources.scenario_names(), "vel": [float(v) for v in vel]}))
 """
@@ -107,7 +121,8 @@ def test_the_installed_wheel_works_outside_the_repository(installed, tmp_path):
     assert r.returncode == 0, r.stderr[-3000:]
     got = json.loads(r.stdout.strip().splitlines()[-1])
     inside = str(installed.resolve())
-    for key in ("pygard", "so", "eds"):
+    assert got["rig_us"] == 1000
+    for key in ("pygard", "so", "eds", "emulator"):
         assert got[key].startswith(inside) and not got[key].startswith(str(ROOT)), (key, got[key])
     from pygard import resources
     import canopen

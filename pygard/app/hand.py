@@ -3,7 +3,7 @@
 Dragging on the app's view pulls the handle through a virtual spring from
 the pointer to the handle: ``F = k (pointer - handle) - c v``, capped at
 ``max_force_n`` in the plane. It is an ordinary emulator hand model
-(:class:`emulator.patient.HandModel`): the force reaches the firmware only
+(:class:`gard_emulator.patient.HandModel`): the force reaches the firmware only
 through the emulated load cell and ADCs, like a real hand's, so every mode
 and game behaves as it would on the device. Released (no pointer), the hand
 applies nothing.
@@ -16,7 +16,7 @@ from __future__ import annotations
 import math
 from typing import Optional
 
-from emulator.patient import HandModel
+from gard_emulator.patient import HandModel
 
 from ..errors import GardInvalidArgument
 

@@ -38,7 +38,7 @@ HEARTBEAT_PERIOD_S = 0.1
 # 2 s: long enough that a busy PC's stall (GC, another process) does not trip
 # a running patient, short enough that a dead PC stops the device promptly.
 HEARTBEAT_CONSUMER_PERIODS = 20
-# The emulated device's clock catches up after its host stalls (emulator.clock
+# The emulated device's clock catches up after its host stalls (gard_emulator.clock
 # run_paced runs flat out until it is back on time): seconds of device time
 # can then pass between two wall-clock heartbeats. In the same process a dead
 # app is a dead emulator anyway, so its watch is looser: 5 s.

@@ -1,8 +1,9 @@
 """Shared fixtures for the emulator suite.
 
-The directory deliberately has no __init__.py: as a package it would be
-named ``emulator`` and could shadow the real one.  Test modules are named
-``test_emu_*`` so their basenames stay unique across the whole tests tree.
+The directory deliberately has no __init__.py (its helpers are imported by
+their basenames); test modules are named ``test_emu_*`` so those basenames
+stay unique across the whole tests tree.  The emulator itself is the installed
+package ``gard_emulator`` (the repository's emulator/ folder).
 """
 
 import os
@@ -16,7 +17,7 @@ for p in (_ROOT, _HERE):
     if p not in sys.path:
         sys.path.insert(0, p)
 
-from emulator import Rig, RigConfig  # noqa: E402
+from gard_emulator import Rig, RigConfig  # noqa: E402
 
 
 @pytest.fixture

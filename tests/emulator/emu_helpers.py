@@ -3,7 +3,7 @@
 import struct
 from typing import List, Optional, Tuple
 
-from emulator import contract as C
+from gard_emulator import contract as C
 
 
 def _stash(rig) -> List[Tuple[int, bytes]]:

@@ -16,7 +16,7 @@ from collections import deque
 import math
 from typing import Callable, Dict, List, Optional, Tuple
 
-from emulator import contract as C
+from gard_emulator import contract as C
 
 _RPDO1 = struct.Struct("<Hi")
 _TPDO1 = struct.Struct("<Hi")
@@ -320,5 +320,5 @@ class PythonMaster:
 
 
 def bench_master(hal) -> PythonMaster:
-    """The test master moving the handle on a circle at 20 mm/s (for ``emulator.bench --master``)."""
+    """The test master moving the handle on a circle at 20 mm/s (for ``gard_emulator.bench --master``)."""
     return PythonMaster(hal, velocity_fn=lambda t: (20.0 * math.cos(0.25 * t), 20.0 * math.sin(0.25 * t)))

@@ -6,9 +6,9 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from emulator.ads1232 import ADS1232, ADS1232Config, to_signed24
-from emulator.clock import Clock
-from emulator.seeding import stream
+from gard_emulator.ads1232 import ADS1232, ADS1232Config, to_signed24
+from gard_emulator.clock import Clock
+from gard_emulator.seeding import stream
 
 QUIET = {k: 0.0 for k in ADS1232Config().noise_nv_rms}
 

@@ -3,9 +3,9 @@ import time
 import can
 import pytest
 
-from emulator.canbus import CanBus, FrameRule, frame_bits
-from emulator.clock import Clock
-from emulator.seeding import UniformBlock, stream
+from gard_emulator.canbus import CanBus, FrameRule, frame_bits
+from gard_emulator.clock import Clock
+from gard_emulator.seeding import UniformBlock, stream
 
 
 def _bus():

@@ -13,9 +13,9 @@ import canopen
 import pytest
 from canopen.profiles.p402 import BaseNode402
 
-from emulator import Rig, RigConfig
-from emulator import contract as C
-from emulator.faults import DriverFault
+from gard_emulator import Rig, RigConfig
+from gard_emulator import contract as C
+from gard_emulator.faults import DriverFault
 
 
 @pytest.fixture

@@ -2,8 +2,8 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from emulator.clock import Clock
-from emulator.seeding import NormalBlock, stream
+from gard_emulator.clock import Clock
+from gard_emulator.seeding import NormalBlock, stream
 
 
 @given(st.lists(st.integers(min_value=0, max_value=10_000), min_size=1, max_size=60))

@@ -7,10 +7,10 @@ from emu_helpers import boot, controlword, drain, enable, nmt, sdo_read, sdo_wri
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from emulator import Rig, RigConfig
-from emulator import contract as C
-from emulator.cia402 import Command, State, decode_controlword, next_state
-from emulator.drive import ERR_COMMUNICATION, ERR_HEARTBEAT, ERR_MOTOR_BLOCKED, ERR_UNDERVOLTAGE
+from gard_emulator import Rig, RigConfig
+from gard_emulator import contract as C
+from gard_emulator.cia402 import Command, State, decode_controlword, next_state
+from gard_emulator.drive import ERR_COMMUNICATION, ERR_HEARTBEAT, ERR_MOTOR_BLOCKED, ERR_UNDERVOLTAGE
 
 N = C.NODE_X
 CPM = C.counts_per_mm()

@@ -2,9 +2,9 @@
 
 import pytest
 
-from emulator import contract as C
-from emulator.drive import ERR_MOTOR_BLOCKED
-from emulator.faults import (AdcDisconnected, AdcDoutLow, AdcSaturated, AdcStuck, AxisJam, CanCorrupt, CanDelay, CanDrop,
+from gard_emulator import contract as C
+from gard_emulator.drive import ERR_MOTOR_BLOCKED
+from gard_emulator.faults import (AdcDisconnected, AdcDoutLow, AdcSaturated, AdcStuck, AxisJam, CanCorrupt, CanDelay, CanDrop,
                              DriverFault, DriverSilent, HostLinkLoss, LimitStuck, TickOverrun)
 
 

@@ -9,13 +9,13 @@ from emu_helpers import boot, enable, sdo_write
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from emulator import Rig, RigConfig
-from emulator import contract as C
-from emulator.axis import UC_PER_COUNT, Axis, AxisConfig
-from emulator.limit_switch import LimitSwitch, LimitSwitchConfig
-from emulator.loadcell import RATED_10KG_N, LoadCell, LoadCellConfig
-from emulator.patient import ConstantForce
-from emulator.seeding import stream
+from gard_emulator import Rig, RigConfig
+from gard_emulator import contract as C
+from gard_emulator.axis import UC_PER_COUNT, Axis, AxisConfig
+from gard_emulator.limit_switch import LimitSwitch, LimitSwitchConfig
+from gard_emulator.loadcell import RATED_10KG_N, LoadCell, LoadCellConfig
+from gard_emulator.patient import ConstantForce
+from gard_emulator.seeding import stream
 
 CPM = C.counts_per_mm()
 

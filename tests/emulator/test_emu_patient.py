@@ -7,10 +7,10 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from emulator import Rig, RigConfig
-from emulator.patient import (ConstantForce, ForceNoise, HoldAtPoints, PushIntoWall, PushToward, Schedule,
+from gard_emulator import Rig, RigConfig
+from gard_emulator.patient import (ConstantForce, ForceNoise, HoldAtPoints, PushIntoWall, PushToward, Schedule,
                               Scripted, SpringHand, circle, polyline)
-from emulator.seeding import stream
+from gard_emulator.seeding import stream
 
 
 def _attach(m, seed=0):

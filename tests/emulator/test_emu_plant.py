@@ -1,4 +1,4 @@
-"""Plant profiles (emulator.plant) and each imperfection's model: backlash dead band, lead error,
+"""Plant profiles (gard_emulator.plant) and each imperfection's model: backlash dead band, lead error,
 compliance, the PI loop's bandwidth from a step response (scipy as the oracle), the encoder's
 velocity quantisation, the torque ripple's frequency, the torque and acceleration limits, the
 load cell's noise, drift and cross-talk; determinism and observation on the hardware plant."""
@@ -13,13 +13,13 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from scipy import signal
 
-from emulator import Rig, RigConfig
-from emulator import contract as C
-from emulator import plant as P
-from emulator.axis import Axis, AxisConfig, GantryConfig
-from emulator.loadcell import LoadCell, LoadCellConfig
-from emulator.patient import ConstantForce
-from emulator.seeding import stream
+from gard_emulator import Rig, RigConfig
+from gard_emulator import contract as C
+from gard_emulator import plant as P
+from gard_emulator.axis import Axis, AxisConfig, GantryConfig
+from gard_emulator.loadcell import LoadCell, LoadCellConfig
+from gard_emulator.patient import ConstantForce
+from gard_emulator.seeding import stream
 
 CPR = C.COUNTS_PER_REV
 CPM = C.counts_per_mm()

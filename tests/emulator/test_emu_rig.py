@@ -7,11 +7,11 @@ import statistics
 import pytest
 from emu_master import PythonMaster
 
-from emulator import Rig, RigConfig
-from emulator import contract as C
-from emulator.bench import ReferenceTraffic, frame_costs_us, load_factory, realtime_factor
-from emulator.faults import LimitStuck
-from emulator.patient import ConstantForce, ForceNoise, Schedule, SpringHand, circle
+from gard_emulator import Rig, RigConfig
+from gard_emulator import contract as C
+from gard_emulator.bench import ReferenceTraffic, frame_costs_us, load_factory, realtime_factor
+from gard_emulator.faults import LimitStuck
+from gard_emulator.patient import ConstantForce, ForceNoise, Schedule, SpringHand, circle
 
 
 def test_pins_follow_the_contract(rig):

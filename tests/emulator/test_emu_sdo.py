@@ -6,9 +6,9 @@ import canopen
 import pytest
 from emu_helpers import boot, sdo, sdo_read, sdo_write
 
-from emulator import contract as C
-from emulator.od import ObjectDictionary, SdoAbort, UNSIGNED16, VISIBLE_STRING
-from emulator.sdo import SdoServer
+from gard_emulator import contract as C
+from gard_emulator.od import ObjectDictionary, SdoAbort, UNSIGNED16, VISIBLE_STRING
+from gard_emulator.sdo import SdoServer
 
 N = C.NODE_X
 

@@ -1,7 +1,7 @@
 """HIL test equipment: the C firmware (host port) on the emulated rig.
 
 Everything here is test equipment layered over the public pieces of
-``pygard.hil.EmulatedDevice`` and ``emulator.rig.Rig``:
+``pygard.hil.EmulatedDevice`` and ``gard_emulator.rig.Rig``:
 
 * :class:`HilDevice` is ``pygard.hil.EmulatedDevice`` with its CAN wire
   monitor on (the RPDO1 frames that completed on the bus: what the drives
@@ -26,8 +26,8 @@ _ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__
 if _ROOT not in sys.path:
     sys.path.insert(0, _ROOT)
 
-from emulator import contract  # noqa: E402
-from emulator.rig import Rig, RigConfig  # noqa: E402
+from gard_emulator import contract  # noqa: E402
+from gard_emulator.rig import Rig, RigConfig  # noqa: E402
 from pygard._gard import ffi, lib  # noqa: E402
 from pygard.hil import STATES, EmulatedDevice, Telemetry  # noqa: E402
 
@@ -254,7 +254,7 @@ def assert_redetected_after_reset(dev: HilDevice, fault: str, seconds: float = 1
 def assert_clean_stop(dev: HilDevice, what: str = "", settle_s: float = 0.02) -> Tel:
     """halt(): RUNNING -> READY, drives stay enabled, the velocity ramps down to 0, no fault.
     ``settle_s``: the drives' settling after the ramp (0.02 s: the ideal plant's lag; a PI
-    drive against friction creeps to rest for longer, emulator.plant)."""
+    drive against friction creeps to rest for longer, gard_emulator.plant)."""
     v0 = float(np.hypot(*dev.rig.velocity_mm_s()))
     dev.halt()
     tel = dev.rec(max(0.3, v0 / 1600.0 + settle_s + 0.15))

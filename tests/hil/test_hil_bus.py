@@ -2,7 +2,7 @@
 
 The firmware (host port) on the emulated rig, driven by the PC client
 (pygard.device over canopen) on the rig's own bus in virtual time
-(VirtualBench), with a hostile node beside it (emulator.hostile). Every test
+(VirtualBench), with a hostile node beside it (gard_emulator.hostile). Every test
 runs in the host port's configuration and in the STM32F405 port's
 (EmulatedDevice.MCU_CONFIG: queued map work, one ADS1232 word per tick).
 """
@@ -15,9 +15,9 @@ import numpy as np
 import pytest
 from hil_helpers import HilDevice, assert_protective_stop
 
-from emulator import contract
-from emulator.faults import CanDrop
-from emulator.hostile import HostileNode
+from gard_emulator import contract
+from gard_emulator.faults import CanDrop
+from gard_emulator.hostile import HostileNode
 from pygard import experiments as E
 from pygard.core import ControlParams, Controller, MotionRestrictionMap, SpringForceMap
 from pygard.device import GardDeviceError, VirtualBench, encode_map

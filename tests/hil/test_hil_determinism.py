@@ -2,8 +2,8 @@
 from power-up), and the CAN frames the drives received; another seed -> different noise."""
 import numpy as np
 
-from emulator import patient as P
-from emulator.faults import CanDrop
+from gard_emulator import patient as P
+from gard_emulator.faults import CanDrop
 from hil_helpers import make_device
 from pygard import experiments as E
 from pygard.core import ControlParams, Controller

@@ -14,8 +14,8 @@ firmware/src/gard_fw.c, safety.c, cia402.c.
 import numpy as np
 import pytest
 
-from emulator import contract
-from emulator.faults import (AdcDisconnected, AdcDoutLow, AdcSaturated, AdcStuck, AxisJam, CanCorrupt, CanDelay,
+from gard_emulator import contract
+from gard_emulator.faults import (AdcDisconnected, AdcDoutLow, AdcSaturated, AdcStuck, AxisJam, CanCorrupt, CanDelay,
                              CanDrop, DriverFault, DriverSilent, HostLinkLoss, LimitStuck, TickOverrun)
 from hil_helpers import (CIA402, GARD_OK, SOFT_MAX, assert_protective_stop,
                          assert_redetected_after_reset, assert_reset_recovers, assert_reset_refused,

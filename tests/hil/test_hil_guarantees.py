@@ -4,9 +4,9 @@ configuration: random maps (pygard.mapgen) and adversarial patients
 (pygard.guarantees) as in tests/test_guarantees.py, the handle's true position
 from the emulator.
 
-On the hardware plant (emulator.plant: PI drives with friction, ripple and the
+On the hardware plant (gard_emulator.plant: PI drives with friction, ripple and the
 encoder's velocity estimate, backlash, lead error, compliance, a noisy cell) the
-device is configured as on the real one (emulator.plant.device_settings: the
+device is configured as on the real one (gard_emulator.plant.device_settings: the
 drives' identified lag for the feed-forward and the guard): the guarantees hold
 on the encoders' positions (what the core controls), and the handle stays within
 them plus what the mechanics add, which no controller on encoders can see."""
@@ -15,8 +15,8 @@ import dataclasses
 import numpy as np
 import pytest
 
-from emulator import patient as P
-from emulator import plant as PL
+from gard_emulator import patient as P
+from gard_emulator import plant as PL
 from hil_helpers import assert_clean_stop, boot
 from pygard import guarantees as G
 from pygard import mapgen, metrics

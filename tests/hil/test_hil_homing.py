@@ -4,9 +4,9 @@ may run afterwards."""
 import numpy as np
 import pytest
 
-from emulator.axis import AxisConfig
-from emulator.faults import LimitStuck
-from emulator.rig import RigConfig
+from gard_emulator.axis import AxisConfig
+from gard_emulator.faults import LimitStuck
+from gard_emulator.rig import RigConfig
 from hil_helpers import (GARD_OK, HOMING, STATE, assert_protective_stop, assert_standstill,
                          assert_stays_stopped)
 from pygard.errors import GardStateError

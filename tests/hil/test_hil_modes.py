@@ -7,8 +7,8 @@ import math
 import numpy as np
 import pytest
 
-from emulator import contract
-from emulator import patient as P
+from gard_emulator import contract
+from gard_emulator import patient as P
 from hil_helpers import (CIA402, HOMING, HOMING_ZERO_TOL_MM, SOFT_MAX, STATE, assert_clean_stop,
                          assert_within_soft_limits, boot)
 from pygard import experiments as E

@@ -10,9 +10,9 @@ import numpy as np
 from hypothesis import settings, strategies as st
 from hypothesis.stateful import RuleBasedStateMachine, initialize, invariant, rule
 
-from emulator import faults as F
-from emulator.patient import ConstantForce
-from emulator.rig import Rig, RigConfig
+from gard_emulator import faults as F
+from gard_emulator.patient import ConstantForce
+from gard_emulator.rig import Rig, RigConfig
 from pygard import experiments as E
 from pygard.core import ControlParams, Controller, SpringForceMap
 from pygard.errors import GardError

@@ -2,7 +2,7 @@
 
 The firmware (host port, or the STM32 port's configuration) on the emulated rig,
 the PC client (pygard.device over canopen) on the same bus in virtual time
-(VirtualBench), and emulator.hostile.HostileNode sending what anyone with bus
+(VirtualBench), and gard_emulator.hostile.HostileNode sending what anyone with bus
 access can: NMT commands to any node and to all, SDO bursts, block-download
 initiates it never continues, stray aborts (to the server and as answers),
 garbage on the SDO COB-IDs, a stray abort ahead of every request of the PC.
@@ -20,7 +20,7 @@ import numpy as np
 from hypothesis import settings, strategies as st
 from hypothesis.stateful import RuleBasedStateMachine, initialize, invariant, rule
 
-from emulator.hostile import HostileNode
+from gard_emulator.hostile import HostileNode
 from pygard.core import ControlParams, Controller, MotionRestrictionMap, SpringForceMap
 from pygard.device import LIMITS, PARAMS, GardDeviceError, VirtualBench
 from pygard.errors import GardError
