@@ -244,15 +244,15 @@ class AxisJam(Fault):
 
     def start(self, rig) -> None:
         d = rig.drive_for(self.axis)
-        d._advance(rig.clock.now_us)
+        d.catch_up()
         rig.axes[self.axis].jammed = True
-        d._quiet = False
+        d.wake()
 
     def stop(self, rig) -> None:
         d = rig.drive_for(self.axis)
-        d._advance(rig.clock.now_us)
+        d.catch_up()
         rig.axes[self.axis].jammed = False
-        d._quiet = False
+        d.wake()
 
 
 # The fault kinds a scenario may name (``[[faults]] kind``), by class name:

@@ -231,7 +231,7 @@ class _DriveBench:
         for u in demand_counts_s:
             od.set(e, int(round(u)))
             self.rig.run_for(self.L)
-            ref.append(d._v_dem if d._pi else d._target_c)
+            ref.append(d.velocity_reference())
             v.append(d.velocity_counts_s)
             rep.append(d.velocity_actual())
         return np.array(ref), np.array(v), np.array(rep)

@@ -193,8 +193,8 @@ class Rig:
         play and axial compliance, then the gantry's bending, under the user's force as the
         drives last had it (the latest load-cell sample: a fixed time grid, so observing the
         handle never changes the run)."""
-        fx = self._dx._load_force_n
-        fy = self._dy._load_force_n
+        fx = self._dx.load_force_n
+        fy = self._dy.load_force_n
         x = self.axes["x"].carriage_mm(x_motor, fx)
         y = self.axes["y"].carriage_mm(y_motor, fy)
         g = self.config.gantry
@@ -399,9 +399,8 @@ class Rig:
         return write
 
     def _limit_level(self, drive: Drive, switch: LimitSwitch) -> int:
-        t = self.clock._now
-        drive._advance(t)
-        return switch.level(t)
+        drive.catch_up()
+        return switch.level(self.clock.now_us)
 
     def _tick_due(self) -> None:
         # A timer interrupt has one pending flag: the first tick due while the firmware is still

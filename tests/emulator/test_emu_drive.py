@@ -136,12 +136,12 @@ def test_torque_limit_reduces_acceleration_under_a_heavy_push(rig):
     boot(rig)
     enable(rig, N)
     d = rig.drives[N]
-    free = d._a_lim
+    free = d.motor.a_lim
     d.set_load_force(300.0)
-    assert d._a_lim < free
-    assert d._a_lim == pytest.approx(rig.axes["x"].accel_limit(C.MAX_TORQUE_NM, 300.0))
+    assert d.motor.a_lim < free
+    assert d.motor.a_lim == pytest.approx(rig.axes["x"].accel_limit(C.MAX_TORQUE_NM, 300.0))
     d.set_load_force(5000.0)
-    assert d._a_lim == 0.0                                       # stalls: torque cannot win
+    assert d.motor.a_lim == 0.0                                       # stalls: torque cannot win
 
 
 def test_profile_velocity_mode_ramps_with_0x6083(rig):

@@ -65,7 +65,7 @@ def _scripted_run(query_times):
         rig.clock.call_at(t0 + q, lambda: (rig.position_mm(), rig.gpio_read(C.LIMIT_X), rig.hand_force()))
     rig.run_for(1_200_000)
     d = rig.drives[1]
-    return rig.axes["x"].pos_uc, d._v, d.position_actual()
+    return rig.axes["x"].pos_uc, d.motor.v, d.position_actual()
 
 
 @given(st.lists(st.integers(1, 1_199_999), max_size=25))

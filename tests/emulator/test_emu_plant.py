@@ -153,7 +153,7 @@ def test_on_the_hardware_plant_the_force_bends_the_handle_but_never_turns_the_mo
 # -- the velocity loop --------------------------------------------------------------------------------
 def _oracle_bandwidth_hz(drive) -> float:
     """-3 dB of the continuous closed loop with the drive's own gains (scipy.signal)."""
-    kp, ki, j = drive._kp, drive._ki, drive._j
+    kp, ki, j = drive.motor.kp, drive.motor.ki, drive.motor.j
     sys = signal.TransferFunction([kp, ki], [j, kp, ki])
     w = np.logspace(0, 5, 20000)
     _, h = signal.freqresp(sys, w)
@@ -245,7 +245,7 @@ def test_pi_loop_accelerates_within_the_drive_limit_and_the_torque_limit():
     ref, v = [], []
     for _ in range(int(0.12e6 / L)):
         rig.run_for(L)
-        ref.append(d._v_dem)
+        ref.append(d.sm.v_dem)
         v.append(d.velocity_counts_s)
     ref, v = np.array(ref), np.array(v)
     a_ref = np.diff(ref) / (L * 1e-6) / CPR
@@ -267,7 +267,7 @@ def test_a_push_the_torque_limit_cannot_beat_stalls_the_pi_loop():
     d = rig.drives[1]
     d.od.set(d.od.entry(0x60FF, 0), int(5 * CPR))
     rig.run_for(200_000)
-    assert rig.motor_position_mm()[0] == 100.0 and d._torque == pytest.approx(C.MAX_TORQUE_NM)
+    assert rig.motor_position_mm()[0] == 100.0 and d.motor.torque_nm == pytest.approx(C.MAX_TORQUE_NM)
 
 
 # -- the load cell ------------------------------------------------------------------------------------
@@ -317,7 +317,7 @@ def _hardware_scripted_run(query_times):
         rig.clock.call_at(t0 + q, lambda: (rig.position_mm(), rig.gpio_read(C.LIMIT_X)))
     rig.run_for(1_200_000)
     d = rig.drives[1]
-    return rig.axes["x"].pos_uc, d._v, d._v_meas, d._integ, d.position_actual(), rig.position_mm()
+    return rig.axes["x"].pos_uc, d.motor.v, d.motor.v_meas, d.motor.integ, d.position_actual(), rig.position_mm()
 
 
 @given(st.lists(st.integers(1, 1_199_999), max_size=20))
