@@ -129,7 +129,7 @@ class ADS1232:
     def _start(self, delay_us: int) -> None:
         """(Re)start conversions; first data ready ``delay_us`` from now."""
         self.clock.cancel(self._ev)
-        now = self.clock._now
+        now = self.clock.now_us
         T = self.period_us
         self._period = T
         self._half = T // 2
@@ -230,12 +230,17 @@ class ADS1232:
         self._ready = True
 
     # --------------------------------------------------------------- pins
+    @property
+    def sclk_level(self) -> int:
+        """The SCLK input's level as last driven (the MCU reading back its own output pin)."""
+        return self._sclk
+
     def sclk(self, level: int) -> None:
         if level:
             if self._sclk:
                 return
             self._sclk = 1
-            self._t_rise = self.clock._now
+            self._t_rise = self.clock.now_us
             if not self.powered or self.standby:
                 return
             self._ready = False
@@ -249,7 +254,7 @@ class ADS1232:
         if not self._sclk:
             return
         self._sclk = 0
-        if self.powered and (self.standby or self.clock._now - self._t_rise >= self._t_sb):
+        if self.powered and (self.standby or self.clock.now_us - self._t_rise >= self._t_sb):
             self._set_standby(False)
             self._start(self._scaled(self.config.t_settle_us[self.sps]))
 
@@ -267,7 +272,7 @@ class ADS1232:
             return 1
         if self.fault == "dout_low":          # line shorted to ground
             return 0
-        now = self.clock._now
+        now = self.clock.now_us
         if self._sclk and now - self._t_rise >= self._t_sb:
             self._enter_standby()
             return 1

@@ -6,12 +6,12 @@ patient model, and returns emulated seconds per wall second.  By default the
 load is :class:`ReferenceTraffic`: exactly the HAL calls the firmware makes
 per tick (SYNC, two RPDOs, draining TPDOs, DRDY polls, 25-SCLK reads, limit
 reads, heartbeat) with no control computation, so the figure is the
-emulator's own cost.  Pass ``master_factory`` to measure another
-controller, e.g. the pure-Python test master in tests/emulator/master.py.
+emulator's own cost.  Pass ``master_factory`` to measure another load: a
+callable taking the rig and returning an object whose ``attach()`` registers
+its HAL traffic (the firmware itself on the rig is ``gard bench``'s HIL figure).
 
 Run ``python -m gard_emulator.bench`` for a JSON report; ``--master
-tests/emulator/emu_master.py:bench_master`` adds the figure for the rig driven
-by the pure-Python test master.
+file.py:factory`` adds the figure for such a load.
 """
 
 from __future__ import annotations

@@ -243,7 +243,7 @@ class CanBus:
             return
         self._busy = True
         self._current = nxt
-        self.clock.call_at(self.clock._now + self._frame_us[len(nxt[1])], self._on_complete)
+        self.clock.call_at(self.clock.now_us + self._frame_us[len(nxt[1])], self._on_complete)
 
     def _on_complete(self) -> None:
         clock = self.clock
@@ -260,7 +260,7 @@ class CanBus:
                     sender.tec -= 1
                 if self.monitors:
                     for m in self.monitors:
-                        m(clock._now, cid, data, sender.name)
+                        m(clock.now_us, cid, data, sender.name)
                 for p in self._sinks:
                     if p is not sender and p.enabled:
                         if p.is_queue:                   # inline of CanPort._deliver_queue
@@ -294,7 +294,7 @@ class CanBus:
                 return
             c, d = best.popleft()
             self._current = (c, d, best_port, best)
-            t_done = clock._now + frame_us[len(d)]
+            t_done = clock.now_us + frame_us[len(d)]
             if not clock.advance_inline(t_done):
                 clock.call_at(t_done, self._on_complete)
                 return

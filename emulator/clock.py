@@ -67,7 +67,9 @@ class Clock:
     """
 
     def __init__(self) -> None:
-        self._now = 0
+        # Virtual time now, µs: a plain attribute (read on every frame and pin, so no property),
+        # read-only to everyone else: only this class advances it.
+        self.now_us = 0
         self._queue: List[list] = []
         self._seq = 0
         self._horizon = -1          # end time of the innermost run_until
@@ -75,18 +77,14 @@ class Clock:
         self.events_run = 0
 
     # -- time ---------------------------------------------------------------
-    @property
-    def now_us(self) -> int:
-        return self._now
-
     def now(self) -> int:
-        return self._now
+        return self.now_us
 
     # -- scheduling ---------------------------------------------------------
     def call_at(self, t_us: int, fn: Callable, *args: Any) -> list:
         """Run ``fn(*args)`` at virtual time ``t_us`` (not before now)."""
-        if t_us < self._now:
-            raise ValueError(f"cannot schedule in the past: t={t_us} us < now={self._now} us")
+        if t_us < self.now_us:
+            raise ValueError(f"cannot schedule in the past: t={t_us} us < now={self.now_us} us")
         self._seq += 1
         entry = [t_us, self._seq, fn, args]
         _heappush(self._queue, entry)
@@ -95,14 +93,14 @@ class Clock:
     def call_later(self, delay_us: int, fn: Callable, *args: Any) -> list:
         if delay_us < 0:
             raise ValueError(f"delay must be >= 0 us, got {delay_us}")
-        return self.call_at(self._now + delay_us, fn, *args)
+        return self.call_at(self.now_us + delay_us, fn, *args)
 
     def call_every(self, period_us: int, fn: Callable, *args: Any,
                    start_us: Optional[int] = None) -> Periodic:
         """Run ``fn(*args)`` every ``period_us``, first at ``start_us`` (default now + period)."""
         if period_us <= 0:
             raise ValueError(f"period must be > 0 us, got {period_us}")
-        first = self._now + period_us if start_us is None else start_us
+        first = self.now_us + period_us if start_us is None else start_us
         return Periodic(self, int(period_us), fn, args, int(first))
 
     def call_threadsafe(self, fn: Callable, *args: Any) -> None:
@@ -117,7 +115,7 @@ class Clock:
         inbox = self._inbox
         while inbox:
             fn, args = inbox.popleft()
-            self.call_at(self._now, fn, *args)
+            self.call_at(self.now_us, fn, *args)
 
     @staticmethod
     def cancel(entry: Optional[list]) -> None:
@@ -147,7 +145,7 @@ class Clock:
             _heappop(q)
         if q and q[0][0] <= t_us:
             return False
-        self._now = t_us
+        self.now_us = t_us
         return True
 
     # -- running ------------------------------------------------------------
@@ -164,17 +162,17 @@ class Clock:
                 fn = entry[2]
                 if fn is None:
                     continue
-                self._now = entry[0]
+                self.now_us = entry[0]
                 n += 1
                 fn(*entry[3])
         finally:
             self._horizon = outer_horizon
             self.events_run += n
-        if self._now < t_end_us:
-            self._now = t_end_us
+        if self.now_us < t_end_us:
+            self.now_us = t_end_us
 
     def run_for(self, duration_us: int) -> None:
-        self.run_until(self._now + duration_us)
+        self.run_until(self.now_us + duration_us)
 
     def run_paced(self, t_end_us: Optional[int], factor: float = 1.0, slice_us: int = 1000,
                   stop: Optional[threading.Event] = None) -> None:
@@ -186,13 +184,13 @@ class Clock:
         if factor <= 0:
             raise ValueError(f"pacing factor must be > 0, got {factor}")
         wall0 = time.perf_counter()
-        virt0 = self._now
-        while (stop is None or not stop.is_set()) and (t_end_us is None or self._now < t_end_us):
+        virt0 = self.now_us
+        while (stop is None or not stop.is_set()) and (t_end_us is None or self.now_us < t_end_us):
             self._drain_inbox()
-            target = self._now + slice_us
+            target = self.now_us + slice_us
             if t_end_us is not None and target > t_end_us:
                 target = t_end_us
             self.run_until(target)
-            lag = (self._now - virt0) / (factor * 1e6) - (time.perf_counter() - wall0)
+            lag = (self.now_us - virt0) / (factor * 1e6) - (time.perf_counter() - wall0)
             if lag > 0:
                 time.sleep(lag)

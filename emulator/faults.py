@@ -211,26 +211,22 @@ class TickOverrun(Fault):
         self.name = f"tick_overrun_{delay_us}us"
 
     def start(self, rig) -> None:
-        rig._tick_delay_us = self.delay_us
+        rig.set_tick_delay(self.delay_us)
 
     def stop(self, rig) -> None:
-        rig._tick_delay_us = 0
+        rig.set_tick_delay(0)
 
 
 class HostLinkLoss(Fault):
-    """The PC link drops every byte, both ways; the python-can bridge (if any) goes deaf and mute too."""
+    """The PC's link to the device is cut: nothing passes the python-can bridge (if any), either way."""
 
     name = "host_link_loss"
 
     def start(self, rig) -> None:
-        rig.hostlink.connected = False
-        if rig.bus._bridge is not None:
-            rig.bus._bridge.connected = False
+        rig.set_pc_link(False)
 
     def stop(self, rig) -> None:
-        rig.hostlink.connected = True
-        if rig.bus._bridge is not None:
-            rig.bus._bridge.connected = True
+        rig.set_pc_link(True)
 
 
 class AxisJam(Fault):

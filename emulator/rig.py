@@ -3,7 +3,9 @@
 A :class:`Rig` owns one clock and one CAN bus and wires onto them two
 ball-screw axes with their CiA 402 drives (node 1 = X, node 2 = Y), the
 two home switches, the GPB160 load cell read by three ADS1232s, a patient
-(hand-force) model, the host link and the fault injector.
+(hand-force) model and the fault injector.  The PC's link to the device is
+the CAN bus itself (a python-can channel bridged onto it, ``python_can_channel``):
+:meth:`Rig.set_pc_link` cuts and restores it.
 
 The firmware, whatever language it is in, drives the rig only through the
 HAL facade::
@@ -15,9 +17,8 @@ HAL facade::
     set_tick(fn, period_us=1000)   set_poll(fn, period_us)
 
 plus what firmware/include/gard_hal.h adds (``can_status``, ``watchdog_kick``,
-``critical_enter/exit``) and two proposals the contract does not cover yet:
-``host_write/host_read`` (serial link to the PC) and ``watchdog_start``
-(the port arms the watchdog).
+``critical_enter/exit``) and, below the HAL, ``watchdog_start``: the port
+arming the independent watchdog at start-up, as the STM32 port does.
 
 Time does not move while firmware code runs, except inside ``delay_us``:
 the world is frozen between HAL calls, so a bit-banged ADC read takes no
@@ -42,7 +43,6 @@ from .canbus import CanBus
 from .clock import Clock
 from .drive import Drive, DriveConfig
 from .faults import FaultInjector
-from .hostlink import HostLink
 from .limit_switch import LimitSwitch, LimitSwitchConfig
 from .loadcell import LoadCell, LoadCellConfig
 from .patient import HandModel, NoHand
@@ -71,7 +71,6 @@ class RigConfig:
     controller_tx_depth: int = 32
     controller_heartbeat_depth: int = 2
     controller_service_depth: int = 16
-    hostlink_latency_us: int = 200
 
     def __post_init__(self) -> None:
         if self.tick_us <= 0:
@@ -104,7 +103,6 @@ class Rig:
         self.adcs: Dict[str, ADS1232] = {
             k: ADS1232(clock, (lambda t, i=i: self._bridge_v(t)[i]), self.rng(f"adc.{k}"), c.adc, k)
             for i, k in enumerate(("x", "y", "z"))}
-        self.hostlink = HostLink(clock, c.hostlink_latency_us)
         self.faults = FaultInjector(self)
         self.patient: HandModel = NoHand()
         self.set_patient(patient or NoHand())
@@ -122,7 +120,7 @@ class Rig:
         for k, (sclk, dout) in contract.ADC_PINS.items():
             adc = self.adcs[k]
             self._writers[sclk] = adc.sclk
-            self._readers[sclk] = (lambda adc=adc: adc._sclk)
+            self._readers[sclk] = (lambda adc=adc: adc.sclk_level)
             self._readers[dout] = adc.dout
         for p in (contract.ADC_PDWN, contract.ADC_SPEED, contract.ADC_GAIN0, contract.ADC_GAIN1,
                   contract.DRIVE_ENABLE):
@@ -149,6 +147,7 @@ class Rig:
         self.on_watchdog_reset: Optional[Callable[[], None]] = None
         self._thread: Optional[threading.Thread] = None
         self._stop = threading.Event()
+        self._pc_link = True
         self.bridge = (self.bus.attach_python_can(python_can_channel, out_filter=python_can_filter)
                        if python_can_channel else None)
 
@@ -245,14 +244,14 @@ class Rig:
         return [self._writers[p] for p in range(n)], [self._readers[p] for p in range(n)]
 
     def now_us(self) -> int:
-        return self.clock._now
+        return self.clock.now_us
 
     def delay_us(self, n: int) -> None:
         """Busy-wait ``n`` us: everything scheduled in that window runs before this returns."""
         if n < 0:
             raise ValueError(f"delay must be >= 0 us, got {n}")
         if n:
-            self.clock.run_until(self.clock._now + n)
+            self.clock.run_until(self.clock.now_us + n)
 
     CAN_CONTROL = 0               # can_send queues, as firmware/include/gard_hal.h
     CAN_HEARTBEAT = 1
@@ -292,6 +291,11 @@ class Rig:
     def critical_exit(self, saved: int) -> None:
         self._critical = saved
 
+    @property
+    def critical_nesting(self) -> int:
+        """How deep the firmware's critical sections nest now (0: interrupts enabled)."""
+        return self._critical
+
     def set_tick(self, fn: Optional[Callable[[], None]], period_us: Optional[int] = None,
                  first_us: Optional[int] = None) -> None:
         """Call ``fn()`` every ``period_us`` (default the config's 1000 us), first at ``first_us``
@@ -313,16 +317,29 @@ class Rig:
         if fn is not None:
             self._poll_timer = self.clock.call_every(period_us, fn)
 
-    def host_write(self, data: bytes) -> int:
-        """Firmware -> PC bytes (proposal, not in the contract)."""
-        return self.hostlink.device_write(bytes(data))
+    def set_tick_delay(self, delay_us: int) -> None:
+        """Every tick interrupt is served ``delay_us`` late from now on (0: on time), as when a
+        higher-priority interrupt holds the CPU (faults.TickOverrun)."""
+        if delay_us < 0:
+            raise ValueError(f"tick delay must be >= 0 us, got {delay_us}")
+        self._tick_delay_us = int(delay_us)
 
-    def host_read(self, max_bytes: int = 64) -> bytes:
-        """PC -> firmware bytes (proposal, not in the contract)."""
-        return self.hostlink.device_read(max_bytes)
+    @property
+    def pc_link_connected(self) -> bool:
+        """Whether the PC can reach the device (:meth:`set_pc_link`; faults.HostLinkLoss)."""
+        return self._pc_link
+
+    def set_pc_link(self, connected: bool) -> None:
+        """Connect or cut the PC's link: the python-can bridge (if any) goes deaf and mute
+        both ways while cut, as a pulled adapter cable would; the bus between the MCU and the
+        drives is untouched."""
+        self._pc_link = bool(connected)
+        if self.bridge is not None:
+            self.bridge.connected = self._pc_link
 
     def watchdog_start(self, timeout_us: int) -> None:
-        """Arm the independent watchdog (proposal): no kick within ``timeout_us`` -> MCU reset."""
+        """Arm the independent watchdog, as a port does at start-up (the STM32 port's IWDG,
+        firmware/port/stm32f4/hal_stm32f4.c): no kick within ``timeout_us`` -> MCU reset."""
         if timeout_us <= 0:
             raise ValueError(f"watchdog timeout must be > 0 us, got {timeout_us}")
         self._wd_timeout = timeout_us

@@ -28,14 +28,15 @@ def rig():
 
 
 @pytest.fixture
-def booted_master():
-    """A rig with the pure-Python test master run until both drives are enabled."""
-    from emu_master import PythonMaster
+def booted_firmware():
+    """A rig run by its real master, the firmware (C, host port: pygard.hil.EmulatedDevice),
+    booted and homed: both drives operation enabled, SYNC and RPDOs every tick, the ADCs read."""
+    from pygard.hil import EmulatedDevice
 
     r = Rig(RigConfig(seed=2))
-    m = PythonMaster(r)
-    m.attach()
-    r.run_for(200_000)
-    assert m.phase == "run", m.log
-    yield r, m
+    dev = EmulatedDevice(r, None)
+    dev.boot_and_home()
+    assert dev.state == "ready", (dev.state, dev.faults)
+    yield r, dev
+    dev.close()
     r.close()

@@ -1,4 +1,6 @@
-"""Byte-level CANopen helpers for driving the rig's controller port in tests."""
+"""Test equipment at the rig's interfaces: byte-level CANopen requests on the controller port
+(one SDO or NMT frame at a time; the master that boots and runs the drives is the firmware), and
+the ADS1232s read at their pins."""
 
 import struct
 from typing import List, Optional, Tuple
@@ -90,3 +92,41 @@ def sync(rig, n: int = 1, period_us: int = 1000) -> List[Tuple[int, bytes]]:
         rig.run_for(period_us)
         got += drain(rig)
     return got
+
+
+# -- the ADS1232s at their pins (SBAS350: DRDY/DOUT low = data ready, 24 bits MSB first
+#    on SCLK rising edges, a 25th pulse forces DOUT high, a 26th starts the offset calibration)
+def adc_power_up(rig) -> None:
+    """80 SPS, gain 128, out of power-down (the firmware's start-up pin levels)."""
+    for pin in (C.ADC_SPEED, C.ADC_GAIN0, C.ADC_GAIN1, C.ADC_PDWN):
+        rig.gpio_write(pin, 1)
+
+
+def read_adc_word(rig, channel: str, pulses: int = 25) -> int:
+    """Clock one conversion out of ADC ``channel`` ("x", "y", "z"): the signed 24-bit code."""
+    sclk, dout = C.ADC_PINS[channel]
+    v = 0
+    for i in range(pulses):
+        rig.gpio_write(sclk, 1)
+        if i < 24:
+            v = (v << 1) | rig.gpio_read(dout)
+        rig.gpio_write(sclk, 0)
+    return v - (1 << 24) if v & 0x800000 else v
+
+
+def adc_words(rig, duration_us: int, step_us: int = 100) -> dict:
+    """Every conversion of the three ADCs for ``duration_us``, polled every ``step_us``; the
+    first of each is read with 26 pulses (offset calibration) and not kept."""
+    codes = {k: [] for k in C.ADC_PINS}
+    first = rig.__dict__.setdefault("_test_adc_first", {k: True for k in C.ADC_PINS})
+    end = rig.now_us() + duration_us
+    while rig.now_us() < end:
+        for k, (_sclk, dout) in C.ADC_PINS.items():
+            if rig.gpio_read(dout) == 0:
+                if first[k]:
+                    read_adc_word(rig, k, pulses=26)
+                    first[k] = False
+                else:
+                    codes[k].append(read_adc_word(rig, k))
+        rig.run_for(step_us)
+    return codes

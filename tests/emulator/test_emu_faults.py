@@ -1,11 +1,21 @@
-"""Every fault mode switches on (and off) at its virtual time, seen through the contract's interface."""
+"""Every fault mode switches on (and off) at its virtual time, seen through the contract's interface.
+
+The bus faults are watched on the wire while the real master, the firmware (``booted_firmware``),
+runs the drives; the ADC faults at the pins, read as the ADS1232 datasheet says
+(emu_helpers.read_adc_word).  What the firmware makes of each fault is tests/hil/test_hil_faults.py.
+"""
+
+import struct
 
 import pytest
+from emu_helpers import adc_power_up, adc_words, boot, enable, read_adc_word, sdo_write, sync
 
 from gard_emulator import contract as C
+from gard_emulator.cia402 import State
 from gard_emulator.drive import ERR_MOTOR_BLOCKED
-from gard_emulator.faults import (AdcDisconnected, AdcDoutLow, AdcSaturated, AdcStuck, AxisJam, CanCorrupt, CanDelay, CanDrop,
-                             DriverFault, DriverSilent, HostLinkLoss, LimitStuck, TickOverrun)
+from gard_emulator.faults import (AdcDisconnected, AdcDoutLow, AdcSaturated, AdcStuck, AxisJam, CanCorrupt,
+                                  CanDelay, CanDrop, DriverFault, DriverSilent, HostLinkLoss, LimitStuck,
+                                  TickOverrun)
 
 
 def _frames_by_time(rig):
@@ -14,8 +24,13 @@ def _frames_by_time(rig):
     return log
 
 
-def test_can_drop_starts_and_stops_on_time(booted_master):
-    rig, m = booted_master
+def _emcys(log, node):
+    """(time, error code) of every EMCY ``node`` put on the wire."""
+    return [(t, struct.unpack_from("<H", d)[0]) for t, cid, d in log if cid == C.COB_EMCY + node]
+
+
+def test_can_drop_starts_and_stops_on_time(booted_firmware):
+    rig, _dev = booted_firmware
     log = _frames_by_time(rig)
     t0 = rig.now_us() + 10_000
     rig.faults.at(t0, CanDrop(cob_ids=[0x181]), until_us=t0 + 20_000)
@@ -26,8 +41,8 @@ def test_can_drop_starts_and_stops_on_time(booted_master):
     assert [e[1] for e in rig.faults.log] == ["start", "stop"] and rig.faults.log[0][0] == t0
 
 
-def test_can_delay_holds_matching_frames(booted_master):
-    rig, m = booted_master
+def test_can_delay_holds_matching_frames(booted_firmware):
+    rig, _dev = booted_firmware
     log = _frames_by_time(rig)
     t0 = rig.now_us()
     rig.faults.at(t0, CanDelay(3000, cob_ids=[0x182]))
@@ -37,19 +52,25 @@ def test_can_delay_holds_matching_frames(booted_master):
     assert len([t for t in late if t >= t0 + 3000]) >= 16              # then one per SYNC again, 3 ms late
 
 
-def test_can_payload_corruption_reaches_the_master(booted_master):
-    rig, m = booted_master
-    m.command_mm_s["x"] = 5.0
-    rig.run_for(100_000)
-    assert m.velocity_counts["x"] == 10_000
-    rig.faults.at(rig.now_us(), CanCorrupt(cob_ids=[0x281]))
-    rig.run_for(5_000)
-    assert m.velocity_counts["x"] != 10_000
-    assert rig.drives[1].velocity_actual() == 10_000
+def test_can_payload_corruption_reaches_the_controller(booted_firmware):
+    rig, _dev = booted_firmware
+    log = _frames_by_time(rig)
+    d = rig.drives[1]
+    rig.run_for(20_000)
+    at_rest = struct.pack("<Hi", d.statusword(), d.position_actual())
+    assert [data for _t, cid, data in log if cid == 0x181][-5:] == [at_rest] * 5   # TPDO1: what the drive has
+    t0 = rig.now_us()
+    rig.faults.at(t0, CanCorrupt(cob_ids=[0x181]))
+    rig.run_for(900)                                          # the first TPDO1 after t0, before any reaction
+    first = [data for t, cid, data in log if cid == 0x181 and t > t0]
+    assert len(first) == 1
+    flipped = int.from_bytes(first[0], "little") ^ int.from_bytes(at_rest, "little")
+    assert bin(flipped).count("1") == 1                      # one payload bit flipped on the wire
+    assert struct.pack("<Hi", d.statusword(), d.position_actual()) == at_rest   # the drive itself is intact
 
 
-def test_can_crc_errors_drive_a_node_bus_off(booted_master):
-    rig, m = booted_master
+def test_can_crc_errors_drive_a_node_bus_off(booted_firmware):
+    rig, _dev = booted_firmware
     t0 = rig.now_us() + 1000
     rig.faults.at(t0, CanCorrupt(cob_ids=[0x182], mode="crc"))
     rig.run_until(t0 - 10)
@@ -60,69 +81,81 @@ def test_can_crc_errors_drive_a_node_bus_off(booted_master):
     assert rig.bus.error_frames >= 32 and any(seen)
 
 
-def test_driver_silent_then_its_heartbeat_consumer_faults_it(booted_master):
-    rig, m = booted_master
+def test_driver_silent_then_its_heartbeat_consumer_faults_it(booted_firmware):
+    rig, _dev = booted_firmware
     log = _frames_by_time(rig)
     t0 = rig.now_us() + 5000
     rig.faults.at(t0, DriverSilent(1), until_us=t0 + 500_000)
     rig.run_for(400_000)
     from_node1 = {0x081, 0x181, 0x281, 0x581, 0x701}
     assert not [t for t, cid, _ in log if t > t0 + 200 and cid in from_node1]
-    assert rig.drives[1].state.name == "FAULT"               # master heartbeat unheard for > 300 ms
+    assert rig.drives[1].state.name == "FAULT"               # the firmware's heartbeat unheard for > 300 ms
     rig.run_for(200_000)
     assert [t for t, cid, _ in log if t > t0 + 500_000 and cid in from_node1]
 
 
-def test_driver_fault_sends_emcy_at_its_time(booted_master):
-    rig, m = booted_master
+def test_driver_fault_sends_emcy_at_its_time(booted_firmware):
+    rig, dev = booted_firmware
+    log = _frames_by_time(rig)
     t0 = rig.now_us() + 7_000
     rig.faults.at(t0, DriverFault(2, 0x4310))
     rig.run_until(t0 - 1)
-    assert not m.emcy
+    assert not _emcys(log, 2)
     rig.run_for(2000)
-    assert m.emcy and m.emcy[0][1:] == (2, 0x4310) and t0 <= m.emcy[0][0] <= t0 + 1000
-    rig.run_for(300_000)
-    assert m.statusword[2] & 0x6F == 0x27                  # the test master reset the fault
+    emcy = _emcys(log, 2)
+    assert emcy and emcy[0][1] == 0x4310 and t0 <= emcy[0][0] <= t0 + 1000
+    assert rig.drives[2].state == State.FAULT
+    rig.run_for(100_000)
+    dev.reset_fault()                                        # the firmware resets the drive's fault
+    dev.wait_state("ready", timeout_s=2.0)
+    assert rig.drives[2].state == State.OPERATION_ENABLED
+    assert _emcys(log, 2)[-1][1] == 0x0000                  # error reset
 
 
-def test_persistent_driver_fault_survives_reset_until_cleared(booted_master):
-    rig, m = booted_master
+def test_persistent_driver_fault_survives_reset_until_cleared(booted_firmware):
+    rig, dev = booted_firmware
+    log = _frames_by_time(rig)
     t0 = rig.now_us()
-    rig.faults.at(t0, DriverFault(1, 0x2310, persistent=True), until_us=t0 + 200_000)
-    rig.run_for(150_000)
-    assert m.statusword[1] & 0x4F == 0x08
-    rig.run_for(150_000)
-    assert m.statusword[1] & 0x6F == 0x27
+    rig.faults.at(t0, DriverFault(1, 0x2310, persistent=True), until_us=t0 + 1_000_000)
+    rig.run_for(100_000)
+    assert rig.drives[1].state == State.FAULT
+    dev.try_reset_fault()            # one fault-reset edge to the drive; the firmware gives up after 500 ms
+    rig.run_for(600_000)
+    assert rig.drives[1].state == State.FAULT                # the cause is still there
+    assert [code for _t, code in _emcys(log, 1)].count(0x2310) >= 2 and 0x0000 not in [
+        code for _t, code in _emcys(log, 1)]                 # the edge was answered by the fault's EMCY again
+    rig.run_until(t0 + 1_000_000)                            # the cause is gone
+    dev.reset_fault()
+    dev.wait_state("ready", timeout_s=2.0)
+    assert rig.drives[1].state == State.OPERATION_ENABLED
+    assert _emcys(log, 1)[-1][1] == 0x0000
 
 
-def test_adc_stuck_saturated_and_disconnected(booted_master):
-    rig, m = booted_master
-    rig.run_for(300_000)                                       # calibration done, data flowing
+def test_adc_stuck_saturated_and_disconnected(rig):
+    adc_power_up(rig)
+    adc_words(rig, 300_000)                                   # calibration done, data flowing
     t0 = rig.now_us()
     rig.faults.at(t0, AdcStuck("x"))
     rig.faults.at(t0, AdcSaturated("y"))
     rig.faults.at(t0, AdcDisconnected("z"))
-    nz = len(m.adc_codes["z"])
-    ny = len(m.adc_codes["y"])
-    nx = len(m.adc_codes["x"])
-    rig.run_for(200_000)
-    xs = m.adc_codes["x"][nx + 1:]
+    codes = adc_words(rig, 200_000)
+    xs = codes["x"][1:]
     assert len(xs) > 10 and len(set(xs)) == 1
-    assert m.adc_codes["y"][ny + 1:] and set(m.adc_codes["y"][ny + 1:]) == {0x7FFFFF}
-    assert len(m.adc_codes["z"]) == nz                          # DRDY never low
+    assert codes["y"][1:] and set(codes["y"][1:]) == {0x7FFFFF}
+    assert codes["z"] == []                                   # DRDY never low
     assert all(rig.gpio_read(C.ADC_Z_DOUT) == 1 for _ in range(3))
 
 
-def test_adc_dout_shorted_low(booted_master):
-    rig, m = booted_master
-    rig.run_for(300_000)
+def test_adc_dout_shorted_low(rig):
+    adc_power_up(rig)
+    adc_words(rig, 300_000)
     t0 = rig.now_us() + 3000
     rig.faults.at(t0, AdcDoutLow("x"))
     rig.run_until(t0 - 1)
-    m.read_word("x")
+    read_adc_word(rig, "x")
     assert rig.gpio_read(C.ADC_X_DOUT) == 1                             # 25th clock: high
     rig.run_until(t0)
-    assert m.read_word("x") == 0 and rig.gpio_read(C.ADC_X_DOUT) == 0   # still low after the 25th
+    assert read_adc_word(rig, "x") == 0 and rig.gpio_read(C.ADC_X_DOUT) == 0   # still low after the 25th
 
 
 def test_limit_switch_stuck(rig):
@@ -154,27 +187,55 @@ def test_tick_overrun_delays_and_loses_ticks(rig):
     assert after == list(range(22_000, 30_001, 1000))
 
 
-def test_host_link_loss(rig):
-    rig.faults.at(1000, HostLinkLoss(), until_us=2000)
-    rig.host_write(b"before")
-    rig.run_until(1500)
-    rig.host_write(b"lost")
-    rig.hostlink.host_write(b"lost too")
-    rig.run_until(2500)
-    rig.host_write(b"after")
-    rig.run_until(3000)
-    assert rig.hostlink.host_read() == b"beforeafter"
-    assert rig.host_read() == b""
-    assert rig.hostlink.lost_bytes == len(b"lost") + len(b"lost too")
+def test_host_link_loss_cuts_the_pc_bridge_both_ways():
+    """The PC's link is the python-can channel bridged onto the bus: cut, nothing passes either way."""
+    import can
+
+    from gard_emulator import Rig, RigConfig
+    channel = "gard-test-pc-link"
+    rig = Rig(RigConfig(seed=1), python_can_channel=channel)
+    pc = can.Bus(interface="virtual", channel=channel, receive_own_messages=False)
+    asked = []
+    rig.bus.add_monitor(lambda t, cid, d, who: asked.append(t) if cid == 0x601 else None)
+    request = can.Message(arbitration_id=0x601, data=bytes([0x40, 0x00, 0x10, 0, 0, 0, 0, 0]), is_extended_id=False)
+
+    def pc_asks(until_us):
+        """The PC asks node 1 for 0x1000 every 10 ms until ``until_us``; the ids it received."""
+        got = []
+        while rig.now_us() < until_us:
+            pc.send(request)
+            rig.run_for(10_000)
+            while (m := pc.recv(0)) is not None:
+                got.append(m.arbitration_id)
+        return got
+    try:
+        rig.run_until(rig.config.drive.boot_us + 1000)
+        rig.faults.at(100_000, HostLinkLoss(), until_us=200_000)
+        before = pc_asks(95_000)
+        n_before = len(asked)
+        rig.run_until(100_000)
+        assert not rig.pc_link_connected
+        during = pc_asks(195_000)
+        assert len(asked) == n_before and 0x581 not in during   # nothing in, nothing out while cut
+        rig.run_until(200_000)
+        assert rig.pc_link_connected
+        after = pc_asks(290_000)
+        assert 0x581 in before and 0x581 in after              # SDO answers reach the PC
+    finally:
+        pc.shutdown()
+        rig.close()
 
 
-def test_axis_jam_makes_the_drive_fault_motor_blocked(booted_master):
-    rig, m = booted_master
-    m.command_mm_s["y"] = 10.0
-    t0 = rig.now_us() + 50_000
-    rig.faults.at(t0, AxisJam("y"))
-    rig.run_until(t0)
+def test_axis_jam_makes_the_drive_fault_motor_blocked(rig):
+    boot(rig)
+    enable(rig, C.NODE_Y)
+    assert sdo_write(rig, C.NODE_Y, 0x60FF, 0, int(10.0 * C.counts_per_mm()), 4) is None   # 10 mm/s
+    sync(rig, 50)
+    rig.faults.at(rig.now_us(), AxisJam("y"))
+    rig.run_for(1)
     y_jam = rig.position_mm()[1]
-    rig.run_for(500_000)
+    frames = sync(rig, 500)
     assert rig.position_mm()[1] == pytest.approx(y_jam, abs=1e-9)
-    assert any(code == ERR_MOTOR_BLOCKED for _t, node, code in m.emcy if node == 2)
+    emcy = [struct.unpack_from("<H", d)[0] for cid, d in frames if cid == C.COB_EMCY + C.NODE_Y]
+    assert emcy == [ERR_MOTOR_BLOCKED]                       # after the stall timeout, once
+    assert rig.drives[C.NODE_Y].state == State.FAULT

@@ -1,16 +1,17 @@
-"""The HAL facade of docs/hil-contract.md, end to end with the pure-Python test master, and determinism."""
+"""The HAL facade of docs/hil-contract.md, end to end with the firmware as master, and determinism."""
 
 import hashlib
 import math
 import statistics
+import struct
 
 import pytest
-from emu_master import PythonMaster
+from emu_helpers import adc_power_up, adc_words
 
 from gard_emulator import Rig, RigConfig
 from gard_emulator import contract as C
 from gard_emulator.bench import ReferenceTraffic, frame_costs_us, load_factory, realtime_factor
-from gard_emulator.faults import LimitStuck
+from gard_emulator.cia402 import State
 from gard_emulator.patient import ConstantForce, ForceNoise, Schedule, SpringHand, circle
 
 
@@ -104,7 +105,7 @@ def test_can_status_bits_and_critical_section(rig):
     b = rig.critical_enter()
     rig.critical_exit(b)
     rig.critical_exit(a)
-    assert (a, b) == (0, 1) and rig._critical == 0
+    assert (a, b) == (0, 1) and rig.critical_nesting == 0
 
 
 def test_watchdog_resets_the_outputs(rig):
@@ -120,79 +121,67 @@ def test_watchdog_resets_the_outputs(rig):
     assert not any(d.power for d in rig.drives.values())
 
 
-def test_master_boots_the_drives_through_the_contract_only(booted_master):
-    rig, m = booted_master
-    assert [p for _t, p in m.log] == ["configure", "enable", "run"]
-    assert all(s.errors == [] for s in m.sdo.values())
-    assert m.sdo[1].results == [(0x6061, 0, C.MODE_CSV)]
-    before = m.tpdo_count[1]
+def _jog(dev, vx_mm_s, vy_mm_s, seconds):
+    """Jog for ``seconds``, refreshed every 100 ms as a PC would (the firmware's dead man is 250 ms)."""
+    for _ in range(int(round(seconds / 0.1))):
+        dev.jog(vx_mm_s, vy_mm_s)
+        dev.run_for(0.1)
+
+
+def test_the_firmware_runs_the_drives_through_the_contract_only(booted_firmware):
+    rig, dev = booted_firmware
+    for d in rig.drives.values():
+        assert d.nmt == "OPERATIONAL" and d.state == State.OPERATION_ENABLED
+        assert d.sm.mode == C.MODE_CSV and d.od_value(0x1017) > 0           # configured by the firmware
+    log = []
+    rig.bus.add_monitor(lambda t, cid, d, who: log.append((t, cid, d)))
     rig.run_for(100_000)
-    assert m.tpdo_count[1] - before == 100                          # one TPDO1 per SYNC per tick
-    m.command_mm_s["x"] = 10.0
-    m.command_mm_s["y"] = -5.0
+    assert len([1 for _t, cid, _d in log if cid == 0x181]) == 100     # one TPDO1 per SYNC per tick
     x0, y0 = rig.position_mm()
-    rig.run_for(1_000_000)
+    _jog(dev, 10.0, 5.0, 1.0)
     x1, y1 = rig.position_mm()
-    assert x1 - x0 == pytest.approx(10.0, abs=0.1) and y1 - y0 == pytest.approx(-5.0, abs=0.1)
+    assert x1 - x0 == pytest.approx(10.0, abs=0.5) and y1 - y0 == pytest.approx(5.0, abs=0.5)
+    assert rig.velocity_mm_s() == pytest.approx((10.0, 5.0), abs=0.05)
     # TPDO1 carries the position latched at the last SYNC: at most one tick of travel (20 counts) old
-    assert 0 <= rig.axes["x"].encoder_counts() - m.position_counts["x"] <= 21
-    assert m.velocity_counts == {"x": 20_000, "y": -10_000}
-    assert 0.3 < rig.bus.load < 0.8
+    tpdo_pos = struct.unpack("<Hi", [d for _t, cid, d in log if cid == 0x181][-1])[1]
+    assert 0 <= rig.drives[1].position_actual() - tpdo_pos <= 21
+    tpdo2 = struct.unpack("<i", [d for _t, cid, d in log if cid == 0x281][-1])[0]
+    assert tpdo2 == pytest.approx(10.0 * C.counts_per_mm(), abs=40)
+    assert 0.0 < rig.bus.load < 1.0
 
 
-def test_master_reads_force_by_bit_banging():
+def test_the_force_reaches_the_adc_pins():
     f_a, f_b = (5.0, -3.0, 10.0), (25.0, 7.0, 40.0)
     rig = Rig(RigConfig(seed=6), patient=Schedule([(0.0, ConstantForce(*f_a)), (1.0, ConstantForce(*f_b))]))
-    m = PythonMaster(rig)
-    m.attach()
-    rig.run_until(1_000_000)
-    n = {k: len(v) for k, v in m.adc_codes.items()}
-    rig.run_until(2_000_000)
+    adc_power_up(rig)
+    a_codes = adc_words(rig, 1_000_000)
+    b_codes = adc_words(rig, 1_000_000)
     counts_per_n = rig.loadcell.nominal_volts_per_newton() * 128 / 2.5 * 0x7FFFFF
     for i, k in enumerate("xyz"):
-        a = statistics.fmean(m.adc_codes[k][n[k] - 40:n[k]])
-        b = statistics.fmean(m.adc_codes[k][n[k] + 6:])            # skip the sinc^4 settling
+        a = statistics.fmean(a_codes[k][-40:])
+        b = statistics.fmean(b_codes[k][6:])                       # skip the sinc^4 settling
         assert (b - a) / counts_per_n == pytest.approx(f_b[i] - f_a[i], abs=0.01)
-        assert m.adc_state[k] == "running"
     assert all(a.calibrations == 1 for a in rig.adcs.values())
-    assert sum(len(v) for v in m.adc_codes.values()) > 3 * 70      # ~80 SPS each
+    assert sum(len(a_codes[k]) + len(b_codes[k]) for k in "xyz") > 3 * 2 * 70   # ~80 SPS each
 
 
-def test_master_homes_an_axis_on_its_switch(booted_master):
-    rig, m = booted_master
-    m.homing["x"].start()
-    rig.run_for(8_000_000)
-    hm = m.homing["x"]
-    assert hm.state == "homed", hm.alarm
-    sw = rig.switches["x"]
-    release_mm = sw.trip_point_mm + sw.config.hysteresis_mm
-    zero_mm = 100.0 + hm.zero_counts / C.counts_per_mm()
-    assert zero_mm == pytest.approx(release_mm, abs=0.02)
-    assert rig.position_mm()[0] == pytest.approx(zero_mm + hm.PULL_OFF_MM, abs=0.05)
-    assert rig.gpio_read(C.LIMIT_X) == 0
+def _run(seed, seconds=0.5):
+    """Boot, home and jog with the firmware as master, a spring hand pulling; the frames on the
+    wire with their times, the firmware's force readings and the y axis position."""
+    from pygard.hil import EmulatedDevice
 
-
-def test_master_homing_alarms_when_the_switch_is_stuck_closed(booted_master):
-    rig, m = booted_master
-    rig.faults.now(LimitStuck("x", closed=True))
-    m.homing["x"].start()
-    rig.run_for(3_500_000)
-    assert m.homing["x"].state == "alarm" and "still engaged" in m.homing["x"].alarm
-
-
-def _run(seed, seconds=1.5):
     patient = SpringHand(circle((120.0, 110.0), 20.0, 2.0), tremor_n=0.5) + ForceNoise(7.7)
     rig = Rig(RigConfig(seed=seed), patient=patient)
     trace = hashlib.sha256()
     rig.bus.add_monitor(lambda t, cid, d, who: trace.update(t.to_bytes(8, "little") + cid.to_bytes(2, "little") + d))
-    m = PythonMaster(rig)
-    m.attach()
-    rig.run_for(300_000)
-    m.command_mm_s["x"] = 8.0
-    m.homing["y"].start()
-    rig.run_for(int(seconds * 1e6))
-    codes = tuple(tuple(v) for v in m.adc_codes.values())
-    return trace.hexdigest(), codes, rig.axes["y"].pos_uc
+    dev = EmulatedDevice(rig, None)
+    dev.boot_and_home()
+    dev.start_recording()
+    _jog(dev, 8.0, 4.0, seconds)
+    tel = dev.stop_recording()
+    dev.close()
+    rig.close()
+    return trace.hexdigest(), tel.force_n.tobytes(), rig.axes["y"].pos_uc
 
 
 def test_same_seed_gives_an_identical_run():
@@ -200,8 +189,8 @@ def test_same_seed_gives_an_identical_run():
 
 
 def test_different_seeds_differ():
-    a, b = _run(11, 0.5), _run(12, 0.5)
-    assert a[1] != b[1]
+    a, b = _run(11, 0.2), _run(12, 0.2)
+    assert a[0] != b[0] and a[1] != b[1]
 
 
 def test_reference_traffic_bench_moves_the_rig():
@@ -218,13 +207,15 @@ def test_reference_traffic_bench_moves_the_rig():
     assert all(math.isfinite(v) and v > 0.0 for v in costs.values())
 
 
-def test_bench_loads_the_test_master_as_a_factory():
-    import os
-    factory = load_factory(os.path.join(os.path.dirname(__file__), "emu_master.py:bench_master"))
+def test_bench_loads_a_controller_as_a_factory(tmp_path):
+    spec = tmp_path / "traffic.py"
+    spec.write_text("from gard_emulator.bench import ReferenceTraffic\n\n\n"
+                    "def make(rig):\n    return ReferenceTraffic(rig)\n")
+    factory = load_factory(f"{spec}:make")
     rig = Rig(RigConfig(seed=0))
     m = factory(rig)
     m.attach()
-    rig.run_for(2_000_000)
-    assert m.phase == "run" and rig.velocity_mm_s() != (0.0, 0.0)
+    rig.run_for(1_000_000)
+    assert m.started and rig.drives[1].velocity_counts_s != 0.0
     with pytest.raises(ValueError, match="file.py:callable"):
         load_factory("no-colon")

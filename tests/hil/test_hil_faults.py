@@ -377,16 +377,16 @@ def test_tick_overrun_reset_refused_while_late(moving):
 
 # --------------------------------------------------------------------------- host link
 def test_host_link_loss_jog_dead_man(ready_device):
-    """The firmware has no consumer of the emulator's host link (the HAL has no host read/write;
-    rig.host_read/host_write are a proposal): the only link-loss detection it has is the jog dead
-    man (HOST_LINK: jog not refreshed within jog_timeout_us 250 ms). Here the PC refreshes the jog
-    every 50 ms only while rig.hostlink is connected, and the link is cut by HostLinkLoss."""
+    """The PC reaches the firmware over CAN only (the HAL has no other host link): the link-loss
+    detection it has is the jog dead man (HOST_LINK: jog not refreshed within jog_timeout_us
+    250 ms). Here the PC refreshes the jog every 50 ms only while rig.pc_link_connected, and the
+    link is cut by HostLinkLoss."""
     dev = ready_device
     rig = dev.rig
     refreshes = []
 
     def host():                                # the PC side, behind the emulated link
-        if rig.hostlink.connected and dev.state in ("ready", "running"):
+        if rig.pc_link_connected and dev.state in ("ready", "running"):
             dev.jog(30.0, 20.0)
             refreshes.append(rig.now_us())
     timer = rig.clock.call_every(50_000, host)
