@@ -231,6 +231,11 @@ class ADS1232:
 
     # --------------------------------------------------------------- pins
     @property
+    def offset_v(self) -> float:
+        """The chip's own input offset (V), which the offset calibration removes."""
+        return self._offset_v
+
+    @property
     def sclk_level(self) -> int:
         """The SCLK input's level as last driven (the MCU reading back its own output pin)."""
         return self._sclk

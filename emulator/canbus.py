@@ -146,12 +146,7 @@ class CanPort:
         if len(q) >= self.depths[queue]:
             self.full[queue] += 1
             return SEND_FULL
-        bus = self.bus
-        if bus.rules and bus._apply_tx_rules(self, can_id, data, q):
-            return SEND_OK
-        q.append((can_id, data))
-        if not bus._busy:
-            bus._start()
+        self.bus.enqueue(self, can_id, data, q)
         return SEND_OK
 
     def recv(self) -> Optional[Tuple[int, bytes]]:
@@ -236,6 +231,15 @@ class CanBus:
             return None
         cid, data = best.popleft()
         return cid, data, best_port, best
+
+    def enqueue(self, port: CanPort, can_id: int, data: bytes, q: deque) -> None:
+        """``port``'s frame enters its transmit queue ``q`` (the port has checked it): the fault
+        rules see it first (they may drop or hold it), and an idle bus starts arbitration."""
+        if self.rules and self._apply_tx_rules(port, can_id, data, q):
+            return
+        q.append((can_id, data))
+        if not self._busy:
+            self._start()
 
     def _start(self) -> None:
         nxt = self._pick()

@@ -101,7 +101,7 @@ class Rig:
         self._dy = self.drives[contract.NODE_Y]
         self.loadcell = LoadCell(c.loadcell, self.rng("loadcell"), self.rng("loadcell.noise"))
         self.adcs: Dict[str, ADS1232] = {
-            k: ADS1232(clock, (lambda t, i=i: self._bridge_v(t)[i]), self.rng(f"adc.{k}"), c.adc, k)
+            k: ADS1232(clock, (lambda t, i=i: self.bridge_volts(t)[i]), self.rng(f"adc.{k}"), c.adc, k)
             for i, k in enumerate(("x", "y", "z"))}
         self.faults = FaultInjector(self)
         self.patient: HandModel = NoHand()
@@ -181,7 +181,8 @@ class Rig:
             self._dy.set_load_force(self._force[1])
         return self._force
 
-    def _bridge_v(self, t: int) -> Tuple[float, float, float]:
+    def bridge_volts(self, t: int) -> Tuple[float, float, float]:
+        """The load cell's three bridge output voltages at ``t`` (what the ADCs convert)."""
         if t != self._volts_t:
             self._volts = self.loadcell.voltages(self.hand_force(t), t)
             self._volts_t = t

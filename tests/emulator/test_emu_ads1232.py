@@ -113,7 +113,7 @@ def test_26_pulses_run_the_offset_calibration():
     wait_drdy(clock, adc)
     before = read(adc)
     lsb = 2.5 / 128 / 0x7FFFFF
-    assert before * lsb == pytest.approx(adc._offset_v, abs=2 * lsb)   # uncalibrated: the chip's offset
+    assert before * lsb == pytest.approx(adc.offset_v, abs=2 * lsb)   # uncalibrated: the chip's offset
     wait_drdy(clock, adc)
     t_cal = clock.now_us
     read(adc, pulses=26)

@@ -112,7 +112,7 @@ def test_rig_measures_the_hand_force_through_load_cell_and_adc():
     rig = Rig(RigConfig(seed=0), patient=ConstantForce(12.0, -7.0, 20.0))
     f = rig.hand_force()
     assert f == (12.0, -7.0, 20.0)
-    v = rig._bridge_v(rig.now_us())
+    v = rig.bridge_volts(rig.now_us())
     lc = rig.loadcell
     assert v[0] - lc.zero_v[0] == pytest.approx(12.0 * lc.nominal_volts_per_newton())
     with pytest.raises(TypeError):

@@ -94,7 +94,7 @@ def test_can_send_reports_a_full_fifo_and_receive_empty(rig):
 def test_can_status_bits_and_critical_section(rig):
     assert rig.can_status() == 0
     for _ in range(rig.config.controller_rx_depth + 5):
-        rig.port._deliver_queue(0x181, b"")              # a flood the firmware did not drain
+        rig.port.deliver(0x181, b"")              # a flood the firmware did not drain
     assert rig.can_status() == rig.CAN_RX_OVERRUN
     assert rig.can_status() == 0                          # latched until read
     rig.port.tec = 200
