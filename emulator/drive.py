@@ -38,7 +38,7 @@ from .clock import Clock
 from .limit_switch import LimitSwitch
 from .motor import Motor
 from .od import ABORT_VALUE_RANGE, INTEGER8, INTEGER16, INTEGER32, UNSIGNED8, UNSIGNED16, UNSIGNED32, SdoAbort
-from .slave import (ERR_COMMUNICATION, ERR_HEARTBEAT, ERR_PDO_LENGTH, ERR_RESET, NMT_STATES,  # noqa: F401
+from .slave import (ERR_COMMUNICATION, ERR_HEARTBEAT, ERR_PDO_LENGTH, NMT_STATES,  # noqa: F401  (re-exported)
                     CanopenSlave)
 
 __all__ = ["DriveConfig", "Drive", "NMT_STATES", "ERR_HEARTBEAT", "ERR_COMMUNICATION", "ERR_MOTOR_BLOCKED",
