@@ -146,12 +146,7 @@ class CanPort:
         if len(q) >= self.depths[queue]:
             self.full[queue] += 1
             return SEND_FULL
-        bus = self.bus
-        if bus.rules and bus._apply_tx_rules(self, can_id, data, q):
-            return SEND_OK
-        q.append((can_id, data))
-        if not bus._busy:
-            bus._start()
+        self.bus.enqueue(self, can_id, data, q)
         return SEND_OK
 
     def recv(self) -> Optional[Tuple[int, bytes]]:
@@ -237,13 +232,22 @@ class CanBus:
         cid, data = best.popleft()
         return cid, data, best_port, best
 
+    def enqueue(self, port: CanPort, can_id: int, data: bytes, q: deque) -> None:
+        """``port``'s frame enters its transmit queue ``q`` (the port has checked it): the fault
+        rules see it first (they may drop or hold it), and an idle bus starts arbitration."""
+        if self.rules and self._apply_tx_rules(port, can_id, data, q):
+            return
+        q.append((can_id, data))
+        if not self._busy:
+            self._start()
+
     def _start(self) -> None:
         nxt = self._pick()
         if nxt is None:
             return
         self._busy = True
         self._current = nxt
-        self.clock.call_at(self.clock._now + self._frame_us[len(nxt[1])], self._on_complete)
+        self.clock.call_at(self.clock.now_us + self._frame_us[len(nxt[1])], self._on_complete)
 
     def _on_complete(self) -> None:
         clock = self.clock
@@ -260,7 +264,7 @@ class CanBus:
                     sender.tec -= 1
                 if self.monitors:
                     for m in self.monitors:
-                        m(clock._now, cid, data, sender.name)
+                        m(clock.now_us, cid, data, sender.name)
                 for p in self._sinks:
                     if p is not sender and p.enabled:
                         if p.is_queue:                   # inline of CanPort._deliver_queue
@@ -294,7 +298,7 @@ class CanBus:
                 return
             c, d = best.popleft()
             self._current = (c, d, best_port, best)
-            t_done = clock._now + frame_us[len(d)]
+            t_done = clock.now_us + frame_us[len(d)]
             if not clock.advance_inline(t_done):
                 clock.call_at(t_done, self._on_complete)
                 return

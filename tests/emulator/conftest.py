@@ -1,8 +1,9 @@
 """Shared fixtures for the emulator suite.
 
-The directory deliberately has no __init__.py: as a package it would be
-named ``emulator`` and could shadow the real one.  Test modules are named
-``test_emu_*`` so their basenames stay unique across the whole tests tree.
+The directory deliberately has no __init__.py (its helpers are imported by
+their basenames); test modules are named ``test_emu_*`` so those basenames
+stay unique across the whole tests tree.  The emulator itself is the installed
+package ``gard_emulator`` (the repository's emulator/ folder).
 """
 
 import os
@@ -16,7 +17,7 @@ for p in (_ROOT, _HERE):
     if p not in sys.path:
         sys.path.insert(0, p)
 
-from emulator import Rig, RigConfig  # noqa: E402
+from gard_emulator import Rig, RigConfig  # noqa: E402
 
 
 @pytest.fixture
@@ -27,14 +28,15 @@ def rig():
 
 
 @pytest.fixture
-def booted_master():
-    """A rig with the pure-Python test master run until both drives are enabled."""
-    from emu_master import PythonMaster
+def booted_firmware():
+    """A rig run by its real master, the firmware (C, host port: pygard.hil.EmulatedDevice),
+    booted and homed: both drives operation enabled, SYNC and RPDOs every tick, the ADCs read."""
+    from pygard.hil import EmulatedDevice
 
     r = Rig(RigConfig(seed=2))
-    m = PythonMaster(r)
-    m.attach()
-    r.run_for(200_000)
-    assert m.phase == "run", m.log
-    yield r, m
+    dev = EmulatedDevice(r, None)
+    dev.boot_and_home()
+    assert dev.state == "ready", (dev.state, dev.faults)
+    yield r, dev
+    dev.close()
     r.close()

@@ -6,9 +6,9 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from emulator.ads1232 import ADS1232, ADS1232Config, to_signed24
-from emulator.clock import Clock
-from emulator.seeding import stream
+from gard_emulator.ads1232 import ADS1232, ADS1232Config, to_signed24
+from gard_emulator.clock import Clock
+from gard_emulator.seeding import stream
 
 QUIET = {k: 0.0 for k in ADS1232Config().noise_nv_rms}
 
@@ -113,7 +113,7 @@ def test_26_pulses_run_the_offset_calibration():
     wait_drdy(clock, adc)
     before = read(adc)
     lsb = 2.5 / 128 / 0x7FFFFF
-    assert before * lsb == pytest.approx(adc._offset_v, abs=2 * lsb)   # uncalibrated: the chip's offset
+    assert before * lsb == pytest.approx(adc.offset_v, abs=2 * lsb)   # uncalibrated: the chip's offset
     wait_drdy(clock, adc)
     t_cal = clock.now_us
     read(adc, pulses=26)

@@ -9,13 +9,13 @@ from emu_helpers import boot, enable, sdo_write
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from emulator import Rig, RigConfig
-from emulator import contract as C
-from emulator.axis import UC_PER_COUNT, Axis, AxisConfig
-from emulator.limit_switch import LimitSwitch, LimitSwitchConfig
-from emulator.loadcell import RATED_10KG_N, LoadCell, LoadCellConfig
-from emulator.patient import ConstantForce
-from emulator.seeding import stream
+from gard_emulator import Rig, RigConfig
+from gard_emulator import contract as C
+from gard_emulator.axis import UC_PER_COUNT, Axis, AxisConfig
+from gard_emulator.limit_switch import LimitSwitch, LimitSwitchConfig
+from gard_emulator.loadcell import RATED_10KG_N, LoadCell, LoadCellConfig
+from gard_emulator.patient import ConstantForce
+from gard_emulator.seeding import stream
 
 CPM = C.counts_per_mm()
 
@@ -65,7 +65,7 @@ def _scripted_run(query_times):
         rig.clock.call_at(t0 + q, lambda: (rig.position_mm(), rig.gpio_read(C.LIMIT_X), rig.hand_force()))
     rig.run_for(1_200_000)
     d = rig.drives[1]
-    return rig.axes["x"].pos_uc, d._v, d.position_actual()
+    return rig.axes["x"].pos_uc, d.motor.v, d.position_actual()
 
 
 @given(st.lists(st.integers(1, 1_199_999), max_size=25))

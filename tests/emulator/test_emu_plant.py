@@ -1,4 +1,4 @@
-"""Plant profiles (emulator.plant) and each imperfection's model: backlash dead band, lead error,
+"""Plant profiles (gard_emulator.plant) and each imperfection's model: backlash dead band, lead error,
 compliance, the PI loop's bandwidth from a step response (scipy as the oracle), the encoder's
 velocity quantisation, the torque ripple's frequency, the torque and acceleration limits, the
 load cell's noise, drift and cross-talk; determinism and observation on the hardware plant."""
@@ -13,13 +13,13 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from scipy import signal
 
-from emulator import Rig, RigConfig
-from emulator import contract as C
-from emulator import plant as P
-from emulator.axis import Axis, AxisConfig, GantryConfig
-from emulator.loadcell import LoadCell, LoadCellConfig
-from emulator.patient import ConstantForce
-from emulator.seeding import stream
+from gard_emulator import Rig, RigConfig
+from gard_emulator import contract as C
+from gard_emulator import plant as P
+from gard_emulator.axis import Axis, AxisConfig, GantryConfig
+from gard_emulator.loadcell import LoadCell, LoadCellConfig
+from gard_emulator.patient import ConstantForce
+from gard_emulator.seeding import stream
 
 CPR = C.COUNTS_PER_REV
 CPM = C.counts_per_mm()
@@ -153,7 +153,7 @@ def test_on_the_hardware_plant_the_force_bends_the_handle_but_never_turns_the_mo
 # -- the velocity loop --------------------------------------------------------------------------------
 def _oracle_bandwidth_hz(drive) -> float:
     """-3 dB of the continuous closed loop with the drive's own gains (scipy.signal)."""
-    kp, ki, j = drive._kp, drive._ki, drive._j
+    kp, ki, j = drive.motor.kp, drive.motor.ki, drive.motor.j
     sys = signal.TransferFunction([kp, ki], [j, kp, ki])
     w = np.logspace(0, 5, 20000)
     _, h = signal.freqresp(sys, w)
@@ -245,7 +245,7 @@ def test_pi_loop_accelerates_within_the_drive_limit_and_the_torque_limit():
     ref, v = [], []
     for _ in range(int(0.12e6 / L)):
         rig.run_for(L)
-        ref.append(d._v_dem)
+        ref.append(d.sm.v_dem)
         v.append(d.velocity_counts_s)
     ref, v = np.array(ref), np.array(v)
     a_ref = np.diff(ref) / (L * 1e-6) / CPR
@@ -267,7 +267,7 @@ def test_a_push_the_torque_limit_cannot_beat_stalls_the_pi_loop():
     d = rig.drives[1]
     d.od.set(d.od.entry(0x60FF, 0), int(5 * CPR))
     rig.run_for(200_000)
-    assert rig.motor_position_mm()[0] == 100.0 and d._torque == pytest.approx(C.MAX_TORQUE_NM)
+    assert rig.motor_position_mm()[0] == 100.0 and d.motor.torque_nm == pytest.approx(C.MAX_TORQUE_NM)
 
 
 # -- the load cell ------------------------------------------------------------------------------------
@@ -317,7 +317,7 @@ def _hardware_scripted_run(query_times):
         rig.clock.call_at(t0 + q, lambda: (rig.position_mm(), rig.gpio_read(C.LIMIT_X)))
     rig.run_for(1_200_000)
     d = rig.drives[1]
-    return rig.axes["x"].pos_uc, d._v, d._v_meas, d._integ, d.position_actual(), rig.position_mm()
+    return rig.axes["x"].pos_uc, d.motor.v, d.motor.v_meas, d.motor.integ, d.position_actual(), rig.position_mm()
 
 
 @given(st.lists(st.integers(1, 1_199_999), max_size=20))
