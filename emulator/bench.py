@@ -112,7 +112,7 @@ class ReferenceTraffic:
 
 
 def _default_patient():
-    return SpringHand(circle((300.0, 250.0), 80.0, 8.0), stiffness_n_mm=0.3, tremor_n=0.5) + ForceNoise(3.8)
+    return SpringHand(circle((300.0, 250.0), 80.0, 8.0), stiffness_n_per_mm=0.3, tremor_n=0.5) + ForceNoise(3.8)
 
 
 def realtime_factor(emulated_s: float = 10.0, seed: int = 0,

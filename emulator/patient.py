@@ -152,14 +152,14 @@ class SpringHand(HandModel):
     K is in N/mm, B in N.s/mm.
     """
 
-    def __init__(self, target: Path, stiffness_n_mm: float = 0.5, damping_n_s_mm: float = 0.02,
+    def __init__(self, target: Path, stiffness_n_per_mm: float = 0.5, damping_n_s_per_mm: float = 0.02,
                  max_force_n: float = 40.0, tremor_n: float = 0.0, fz_n: float = 0.0,
                  hold_us: int = 5_000, stream: str = "hand"):
-        if stiffness_n_mm < 0 or damping_n_s_mm < 0 or max_force_n <= 0 or tremor_n < 0:
+        if stiffness_n_per_mm < 0 or damping_n_s_per_mm < 0 or max_force_n <= 0 or tremor_n < 0:
             raise ValueError("stiffness, damping, tremor must be >= 0 and max force > 0")
         self.target = target
-        self.k = float(stiffness_n_mm)
-        self.b = float(damping_n_s_mm)
+        self.k = float(stiffness_n_per_mm)
+        self.b = float(damping_n_s_per_mm)
         self.max_force_n = float(max_force_n)
         self.tremor_n = float(tremor_n)
         self.fz_n = float(fz_n)

@@ -337,7 +337,7 @@ def hil_realtime_factor(seconds: float = 10.0, seed: int = 1) -> dict:
     boot_wall = time.perf_counter() - t0
     dev.move_to(325.0, 275.0, 100.0)
     rig.set_patient(SpringHand(lambda t: (325.0 + 80.0 * math.cos(t), 275.0 + 80.0 * math.sin(t)),
-                               stiffness_n_mm=0.3, tremor_n=0.5))
+                               stiffness_n_per_mm=0.3, tremor_n=0.5))
     dev.run("transparent")
     t0 = time.perf_counter()
     dev.run_for(seconds)

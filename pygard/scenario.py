@@ -49,8 +49,8 @@ not a whole number — or out of its range is refused with its key path):
     # circle:    center_mm, radius_mm, period_s, phase_lead
     # hold:      points = [[x, y], ...] (required), move_s, hold_s
     # lissajous: center_mm, amplitude_mm, freq_hz = [fx, fy]
-    stiffness_n_mm = 0.3               # hand impedance (follow, circle, hold, lissajous)
-    damping_n_s_mm = 0.0
+    stiffness_n_per_mm = 0.3               # hand impedance (follow, circle, hold, lissajous)
+    damping_n_s_per_mm = 0.0
     max_force_n = 40.0
     tremor_n = 0.0
     noise_n = 0.0                      # injected load-cell noise (Table 3): uniform +-N per axis
@@ -100,7 +100,7 @@ MAP_OPTIONS = {
     "workspace": {"res_mm", "extent"},
 }
 PATH_KEYS = ("rom", "image", "file")
-_IMPEDANCE = {"stiffness_n_mm", "damping_n_s_mm", "max_force_n", "tremor_n"}
+_IMPEDANCE = {"stiffness_n_per_mm", "damping_n_s_per_mm", "max_force_n", "tremor_n"}
 PATIENT_OPTIONS = {
     "none": set(),
     "constant": {"force_n"},
@@ -252,8 +252,8 @@ SCHEMA = S.root(S.Table({
         "hold_s": _SECONDS,
         "amplitude_mm": S.Vec(2, S.Num(0, 1000.0, unit="mm")),
         "freq_hz": S.Vec(2, S.Num(0, 100.0, unit="Hz")),
-        "stiffness_n_mm": S.Num(0, 100.0, unit="N/mm"),
-        "damping_n_s_mm": S.Num(0, 100.0, unit="N s/mm"),
+        "stiffness_n_per_mm": S.Num(0, 100.0, unit="N/mm"),
+        "damping_n_s_per_mm": S.Num(0, 100.0, unit="N s/mm"),
         "max_force_n": _FORCE,
         "tremor_n": _FORCE,
         "noise_n": _FORCE,
@@ -485,8 +485,8 @@ def make_patient(sc: dict, built: Built, t0_s: float):
 
     p = sc.get("patient", {})
     kind = p.get("kind", "none")
-    imp = dict(stiffness_n_mm=float(p.get("stiffness_n_mm", 0.3)),
-               damping_n_s_mm=float(p.get("damping_n_s_mm", 0.0)),
+    imp = dict(stiffness_n_per_mm=float(p.get("stiffness_n_per_mm", 0.3)),
+               damping_n_s_per_mm=float(p.get("damping_n_s_per_mm", 0.0)),
                max_force_n=float(p.get("max_force_n", 40.0)), tremor_n=float(p.get("tremor_n", 0.0)))
     hand = None
     if kind == "constant":

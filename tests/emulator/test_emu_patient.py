@@ -19,7 +19,7 @@ def _attach(m, seed=0):
 
 
 def test_spring_hand_pulls_towards_its_target_and_saturates():
-    h = _attach(SpringHand(lambda t: (100.0, 50.0), stiffness_n_mm=0.5, damping_n_s_mm=0.1, max_force_n=40.0))
+    h = _attach(SpringHand(lambda t: (100.0, 50.0), stiffness_n_per_mm=0.5, damping_n_s_per_mm=0.1, max_force_n=40.0))
     fx, fy, fz = h.force(0, 90.0, 50.0, 0.0, 0.0)
     assert (fx, fy, fz) == pytest.approx((5.0, 0.0, 0.0))
     fx, fy, _ = h.force(0, 100.0, 50.0, 10.0, 0.0)            # damping against own motion

@@ -19,7 +19,7 @@ def run(seed):
     dev.boot_and_home()
     dev.move_to(*s.start, speed_mm_s=150.0)
     t0 = dev.now_us * 1e-6
-    dev.rig.set_patient(P.SpringHand(P.circle(E.CENTER, 130.0, 8.0, t0_s=t0), stiffness_n_mm=0.1,
+    dev.rig.set_patient(P.SpringHand(P.circle(E.CENTER, 130.0, 8.0, t0_s=t0), stiffness_n_per_mm=0.1,
                                      max_force_n=30.0, tremor_n=1.0) + P.ForceNoise(3.8))
     dev.run("aan_hard")
     dev.run_for(1.0)

@@ -123,7 +123,7 @@ def test_transparent_in_rom_with_patient(device_factory):
     dev = boot(device_factory(seed=1, controller=ctrl))
     c = E.CENTER
     start_mode(dev, c, "transparent")
-    dev.rig.set_patient(P.SpringHand(P.circle(c, 200.0, 4.0, t0_s=dev.now_us * 1e-6), stiffness_n_mm=0.2,
+    dev.rig.set_patient(P.SpringHand(P.circle(c, 200.0, 4.0, t0_s=dev.now_us * 1e-6), stiffness_n_per_mm=0.2,
                                      max_force_n=25.0))
     tel = dev.rec(4.0)
     assert dev.state == "running" and not dev.fault_names
@@ -155,7 +155,7 @@ def test_aan_hard_rail(device_factory, case):
     t0 = dev.now_us * 1e-6
     c = AAN_CASES[case]
     hand = P.SpringHand(P.circle(E.CENTER, c["radius"], c["period"], phase_rad=0.3, t0_s=t0),
-                        stiffness_n_mm=c["k"], max_force_n=c["fmax"])
+                        stiffness_n_per_mm=c["k"], max_force_n=c["fmax"])
     dev.rig.set_patient(hand)
     tel = dev.rec(3.0)
     assert dev.state == "running" and not dev.fault_names
@@ -204,11 +204,11 @@ def test_aan_soft_spring_zone(device_factory, config):
     """AAN soft boundary (Spring Force Map, 140 mm zone, k = 0.1 N/mm) around a horizontal band:
     a constant 6 N push out of the band; the end-effector enters the zone and settles where the
     spring equals the push (Hooke: 60 mm), inside the zone."""
-    k_n_mm, push_n, zone_mm = 0.1, 6.0, 140.0
+    k_n_per_mm, push_n, zone_mm = 0.1, 6.0, 140.0
     m = maps.empty(E._snap((125.0, 525.0, 75.0, 475.0), 1.0), 1.0)
     m.rect(125.0, 274.5, 525.0, 275.5)
     spring = SpringForceMap(m, zone_mm, method="distance")
-    ctrl = Controller(m, ControlParams(mass_kg=2.0, friction_mu=0.02, k_n_per_mm=k_n_mm, c_n_s_per_mm=0.02),
+    ctrl = Controller(m, ControlParams(mass_kg=2.0, friction_mu=0.02, k_n_per_mm=k_n_per_mm, c_n_s_per_mm=0.02),
                       spring=spring)
     dev = boot(device_factory(seed=1, controller=ctrl,
                               config=EmulatedDevice.MCU_CONFIG if config == "mcu" else None))
@@ -225,7 +225,7 @@ def test_aan_soft_spring_zone(device_factory, config):
     assert np.ptp(y[-500:]) < 0.05
     f_meas = tel.force_n[-500:, 1].mean()
     assert f_meas == pytest.approx(push_n, abs=0.1)                # the load cell sees the push
-    assert k_n_mm * d_end == pytest.approx(f_meas, rel=0.05), (d_end, f_meas)
+    assert k_n_per_mm * d_end == pytest.approx(f_meas, rel=0.05), (d_end, f_meas)
     flags = flag_names(int(tel.motion_flags[-1]) >> MOTION_CORE_FLAG_SHIFT)
     assert "in_zone" in flags, flags
     assert_clean_stop(dev, "aan_soft")
