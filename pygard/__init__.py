@@ -7,8 +7,8 @@ The front door: the library's public classes are attributes of the package
 (docs/architecture.md): the C binding (``pygard._gard``, ``pygard.core``),
 maps and metrics, the device front-end (``pygard.frontend.Device``, its telemetry
 ``pygard.telemetry``), the CANopen client (``pygard.device``, its named objects
-``pygard.device_od``), the package data (``pygard.resources``), simulation (``pygard.hil``, ``pygard.scenario``,
-``pygard.experiments``) and the CLI (``pygard.cli``).
+``pygard.device_od``), the package data (``pygard.resources``), simulation (``pygard.sim.hil``, ``pygard.sim.scenario``,
+``pygard.sim.experiments``) and the CLI (``pygard.cli``).
 """
 import importlib
 

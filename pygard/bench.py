@@ -16,7 +16,8 @@ import time
 
 import numpy as np
 
-from . import benchmaps, guarantees, maps
+from . import benchmaps, maps
+from .sim import guarantees
 from ._gard import ffi, lib
 from .core import ControlParams, Controller, Plant, SpringForceMap
 from .errors import check
@@ -45,7 +46,7 @@ def _start(name: str):
 
 
 def mode_params(mode: str) -> ControlParams:
-    """The parameters of the accuracy experiments (pygard.experiments), with
+    """The parameters of the accuracy experiments (pygard.sim.experiments), with
     Powered at the motors' full 160 mm/s."""
     p = ControlParams(mass_kg=3.0, friction_mu=0.02, k_n_per_mm=1.0, c_n_s_per_mm=0.02)
     if mode == "powered":
@@ -326,7 +327,7 @@ def hil_realtime_factor(seconds: float = 10.0, seed: int = 1) -> dict:
     from gard_emulator.patient import SpringHand
     from gard_emulator.rig import Rig, RigConfig
 
-    from .hil import EmulatedDevice
+    from .sim.hil import EmulatedDevice
 
     m = maps.from_area(lambda X, Y: -np.ones_like(X), (0, 650, 0, 550), 1.0)
     ctrl = Controller(m, ControlParams(mass_kg=3.0, workspace_min_mm=(5, 5), workspace_max_mm=(645, 545)))

@@ -816,13 +816,13 @@ class GardDevice:
 class EmulatedBench:
     """The emulated device on a python-can virtual channel, paced against the
     wall clock so a CANopen master (pygard.device) can drive it like hardware:
-    rig + firmware (pygard.hil) + a python-can bridge + a background clock."""
+    rig + firmware (pygard.sim.hil) + a python-can bridge + a background clock."""
 
     def __init__(self, controller, channel: str = "gard", factor: float = 5.0, seed: int = 1, patient=None,
                  all_frames: bool = False, mcu: bool = False):
         from gard_emulator.rig import Rig, RigConfig
 
-        from .hil import EmulatedDevice
+        from .sim.hil import EmulatedDevice
 
         # Like a PC adapter's acceptance filter: only the controller's frames
         # (the drives' 7 frames per ms would cost the PC side more than the
@@ -916,7 +916,7 @@ def _rig_network_class():
 
 class VirtualBench:
     """The emulated device and a CANopen master in one thread, in virtual time:
-    rig + firmware (pygard.hil.EmulatedDevice) + canopen on the rig's own bus.
+    rig + firmware (pygard.sim.hil.EmulatedDevice) + canopen on the rig's own bus.
     Deterministic (the same seed, the same frames) and as fast as the machine
     allows; :meth:`connect` gives a GardDevice whose waits run the emulator.
     ``mcu=True``: the firmware configured as the STM32F405 port."""
@@ -925,7 +925,7 @@ class VirtualBench:
                  device_class=None):
         from gard_emulator.rig import Rig, RigConfig
 
-        from .hil import EmulatedDevice
+        from .sim.hil import EmulatedDevice
 
         self.rig = Rig(rig_config or RigConfig(seed=seed), patient=patient)
         # device_class: an EmulatedDevice subclass (e.g. the HIL tests' wire monitor)

@@ -1,7 +1,7 @@
 """One device front-end: the verbs a GARD device answers, wherever it is.
 
 Two classes implement it: ``pygard.device.GardDevice`` (a controller on a CAN
-bus, real or emulated, over CANopen) and ``pygard.hil.EmulatedDevice`` (the
+bus, real or emulated, over CANopen) and ``pygard.sim.hil.EmulatedDevice`` (the
 firmware's host port ticked by the emulator, no bus between). Code written
 against :class:`Device` — a scenario runner, a test, a game — runs on either;
 the names, arguments, return types and errors are the same:

@@ -2,7 +2,7 @@
 
 A run's telemetry as numpy arrays, one row per sample, in the device's time:
 the CANopen client's rows are the TPDO sets (100 Hz, pygard.device), the
-emulated device's its firmware ticks (1 kHz, pygard.hil, which adds the
+emulated device's its firmware ticks (1 kHz, pygard.sim.hil, which adds the
 firmware's per-tick internals). Columns a source cannot know are None: the
 handle's true position and velocity exist only on the emulator (real hardware
 has only its encoders); a TPDO set carries the mode and the status flags, a

@@ -7,7 +7,7 @@ import zlib
 import numpy as np
 import pytest
 
-from pygard import experiments as E
+from pygard.sim import experiments as E
 from pygard import metrics
 from pygard.core import ControlParams, Controller, MotionRestrictionMap, SpringForceMap
 from pygard.device import EDS, EmulatedBench, GardDevice, GardDeviceError, encode_map

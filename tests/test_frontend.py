@@ -10,9 +10,9 @@ import pytest
 from pygard import ControlParams, Controller
 from pygard.device import GardDevice, VirtualBench
 from pygard.errors import GardInvalidArgument, GardTimeout
-from pygard.experiments import shape
+from pygard.sim.experiments import shape
 from pygard.frontend import Device
-from pygard.hil import EmulatedDevice
+from pygard.sim.hil import EmulatedDevice
 from pygard.names import STATES
 from pygard.telemetry import Telemetry
 

@@ -2,13 +2,13 @@
 maps and patients drawn at random: mazes with dead ends, 1-3 mm bands along
 free curves, spirals, Fourier closed curves, hairpins, crossings, star-shaped
 areas (pygard.mapgen), at 0.25-1 mm cells; adversarial patients of 0-60 N
-and 1-30 kg (pygard.guarantees). Each finding of the issue that asked for
+and 1-30 kg (pygard.sim.guarantees). Each finding of the issue that asked for
 them is also a regression test here."""
 import numpy as np
 import pytest
 from hypothesis import example, given, settings, strategies as st
 
-from pygard import guarantees as G
+from pygard.sim import guarantees as G
 from pygard import mapgen, metrics
 from pygard.core import FLAGS, ControlParams, Controller, MotionRestrictionMap, Plant, RingCache, SpringForceMap
 from pygard.errors import GardInvalidArgument

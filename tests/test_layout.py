@@ -65,7 +65,7 @@ def test_an_unknown_object_name_is_refused_with_its_name():
 def bench_dev():
     from pygard import ControlParams, Controller
     from pygard.device import VirtualBench
-    from pygard.experiments import shape
+    from pygard.sim.experiments import shape
 
     bench = VirtualBench(Controller(shape("circle").mrm, ControlParams()))
     dev = bench.connect()

@@ -7,7 +7,8 @@ import numpy as np
 import pytest
 
 from gard_emulator import contract
-from pygard import device, hil, names
+from pygard import device, names
+from pygard.sim import hil
 from pygard._gard import ffi, lib
 from pygard.core import FLAGS, MODES, ControlParams, flag_names
 
@@ -102,7 +103,8 @@ def test_control_params_round_trip_each_field(name):
 def test_both_scenario_fault_checks_refuse_what_is_no_fault_kind(kind):
     # the schema and make_fault each had their own test of a fault kind, and
     # make_fault took the abstract Fault classes
-    from pygard import schema, scenario
+    from pygard import schema
+    from pygard.sim import scenario
     from pygard.errors import GardInvalidArgument
 
     with pytest.raises(schema.Refusal):
@@ -113,7 +115,7 @@ def test_both_scenario_fault_checks_refuse_what_is_no_fault_kind(kind):
 
 def test_every_fault_kind_passes_both_checks():
     from gard_emulator import faults
-    from pygard import scenario
+    from pygard.sim import scenario
 
     for kind in faults.KINDS:
         assert scenario._fault_kind(kind, ("faults", 0, "kind")) == kind

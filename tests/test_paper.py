@@ -4,7 +4,7 @@ Each target is the paper's number; see docs/experiments.md for the setup."""
 import numpy as np
 import pytest
 
-from pygard import experiments as E
+from pygard.sim import experiments as E
 from pygard import maps, metrics
 from pygard.core import ControlParams, Controller, Plant
 

@@ -9,8 +9,8 @@ import numpy as np
 import pytest
 
 from gard_emulator import plant as P
-from pygard import report as R
-from pygard import scenario
+from pygard.sim import report as R
+from pygard.sim import scenario
 from pygard.cli import main
 from pygard.errors import GardInvalidArgument
 
@@ -186,7 +186,7 @@ def test_sim_runs_a_scenario_on_the_plant_given(tmp_path, capsys):
 
 
 def test_demo_summary_counts_what_it_shows(capsys):
-    from pygard import demo
+    from pygard.sim import demo
 
     demo.main(quick=True)
     out = capsys.readouterr().out

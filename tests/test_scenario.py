@@ -4,7 +4,7 @@ import json
 import numpy as np
 import pytest
 
-from pygard import scenario
+from pygard.sim import scenario
 from pygard.cli import main
 from pygard.errors import GardInvalidArgument
 
@@ -65,7 +65,7 @@ def test_a_scenario_over_canopen_matches_the_direct_run():
 
 
 def test_every_bundled_scenario_parses():
-    from pygard.report import ROWS, SCENARIOS
+    from pygard.sim.report import ROWS, SCENARIOS
 
     for name in {r[0] for r in ROWS}:
         sc = scenario.load(SCENARIOS / f"{name}.toml")
@@ -74,7 +74,7 @@ def test_every_bundled_scenario_parses():
 
 def test_report_builds_with_the_paper_table(tmp_path):
     """Every row of the paper's table, on both plants (short runs, no budget)."""
-    from pygard import report
+    from pygard.sim import report
 
     rows = report.run_all(tmp_path, progress=lambda s: None, via="hil", budget=False, scale=0.15, jobs=2)
     assert len(rows) == len(report.ROWS)

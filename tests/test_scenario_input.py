@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 from hypothesis import given, settings, strategies as st
 
-from pygard import scenario
+from pygard.sim import scenario
 from pygard.errors import GardInvalidArgument
 
 BASE = 'name = "x"\nduration_s = 1.0\n[map]\nworkspace = true\n[mode]\nname = "transparent"\n'

@@ -3,7 +3,8 @@ import numpy as np
 import pytest
 from hypothesis import given, strategies as st
 
-from pygard import experiments, metrics
+from pygard.sim import experiments
+from pygard import metrics
 from pygard._gard import ffi, lib
 from pygard.core import MotionRestrictionMap, SpringForceMap
 from pygard.errors import GardInvalidArgument, GardStateError, check

@@ -95,7 +95,8 @@ def _outside(installed, tmp_path, *argv):
 
 USE = """
 import json, pathlib, canopen, pygard
-from pygard import resources, scenario
+from pygard import resources
+from pygard.sim import scenario
 from pygard.device import EDS
 root = pathlib.Path(pygard.__file__).resolve().parent
 od = canopen.import_od(str(EDS), 0x10)

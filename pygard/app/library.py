@@ -16,7 +16,7 @@ from typing import Optional
 
 import numpy as np
 
-from .. import experiments as E
+from ..sim import experiments as E
 from .. import maps
 from ..core import MotionRestrictionMap
 from ..errors import GardInvalidArgument

@@ -252,7 +252,7 @@ def _train(a) -> int:
     100 Hz (per-tick HIL telemetry is decimated to it)."""
     import numpy as np
 
-    from .. import scenario
+    from ..sim import scenario
     from .telemetry import RATE_HZ, as_rows
 
     scs = [scenario.load(p) for p in a.scenarios]  # all checked before anything runs

@@ -4,7 +4,7 @@ written).
 
 Map references (``map_ref``) name the map of an exercise or a trial:
 
-* ``shape:NAME`` — a built-in trajectory of pygard.experiments (``circle``,
+* ``shape:NAME`` — a built-in trajectory of pygard.sim.experiments (``circle``,
   ``lemniscate``, ``hand_closed``, ``hand_line``);
 * ``map:M-...`` — one of the patient's stored maps (a recorded ROM or a path);
 * ``game:NAME`` — a game's own level map, which only the game can build
@@ -119,8 +119,8 @@ def params(value, what: str = "params") -> dict:
 
 @functools.lru_cache(maxsize=8)
 def shape(name: str):
-    """A built-in trajectory of pygard.experiments (cached: building one takes up to 0.5 s)."""
-    from .. import experiments
+    """A built-in trajectory of pygard.sim.experiments (cached: building one takes up to 0.5 s)."""
+    from ..sim import experiments
 
     try:
         return experiments.shape(name)

@@ -29,9 +29,9 @@ def rig():
 
 @pytest.fixture
 def booted_firmware():
-    """A rig run by its real master, the firmware (C, host port: pygard.hil.EmulatedDevice),
+    """A rig run by its real master, the firmware (C, host port: pygard.sim.hil.EmulatedDevice),
     booted and homed: both drives operation enabled, SYNC and RPDOs every tick, the ADCs read."""
-    from pygard.hil import EmulatedDevice
+    from pygard.sim.hil import EmulatedDevice
 
     r = Rig(RigConfig(seed=2))
     dev = EmulatedDevice(r, None)

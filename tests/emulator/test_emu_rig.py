@@ -168,7 +168,7 @@ def test_the_force_reaches_the_adc_pins():
 def _run(seed, seconds=0.5):
     """Boot, home and jog with the firmware as master, a spring hand pulling; the frames on the
     wire with their times, the firmware's force readings and the y axis position."""
-    from pygard.hil import EmulatedDevice
+    from pygard.sim.hil import EmulatedDevice
 
     patient = SpringHand(circle((120.0, 110.0), 20.0, 2.0), tremor_n=0.5) + ForceNoise(7.7)
     rig = Rig(RigConfig(seed=seed), patient=patient)

@@ -1,9 +1,9 @@
 """HIL test equipment: the C firmware (host port) on the emulated rig.
 
 Everything here is test equipment layered over the public pieces of
-``pygard.hil.EmulatedDevice`` and ``gard_emulator.rig.Rig``:
+``pygard.sim.hil.EmulatedDevice`` and ``gard_emulator.rig.Rig``:
 
-* :class:`HilDevice` is ``pygard.hil.EmulatedDevice`` with its CAN wire
+* :class:`HilDevice` is ``pygard.sim.hil.EmulatedDevice`` with its CAN wire
   monitor on (the RPDO1 frames that completed on the bus: what the drives
   were told, not what the firmware meant to say); its per-tick record
   (controlwords, drive states, the DRIVE_ENABLE pin, the emulator's true
@@ -29,7 +29,7 @@ if _ROOT not in sys.path:
 from gard_emulator import contract  # noqa: E402
 from gard_emulator.rig import Rig, RigConfig  # noqa: E402
 from pygard._gard import ffi, lib  # noqa: E402
-from pygard.hil import STATES, EmulatedDevice, Telemetry  # noqa: E402
+from pygard.sim.hil import STATES, EmulatedDevice, Telemetry  # noqa: E402
 
 # -- constants of the firmware / contract the tests check against ----------------
 _CFG = ffi.new("gard_fw_config_t *")
@@ -51,7 +51,7 @@ CIA402_STATES = ["unknown", "not_ready", "switch_on_disabled", "ready_to_switch_
                  "operation_enabled", "quick_stop_active", "fault_reaction", "fault"]
 CIA402 = {name: i for i, name in enumerate(CIA402_STATES)}
 
-# The per-tick record is pygard.hil.Telemetry (firmware telemetry, relay pin,
+# The per-tick record is pygard.sim.hil.Telemetry (firmware telemetry, relay pin,
 # the emulator's true state); the tests call it Tel and add the stop check.
 class Tel(Telemetry):
     def stopped(self) -> np.ndarray:

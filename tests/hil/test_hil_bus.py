@@ -18,7 +18,7 @@ from hil_helpers import HilDevice, assert_protective_stop
 from gard_emulator import contract
 from gard_emulator.faults import CanDrop
 from gard_emulator.hostile import HostileNode
-from pygard import experiments as E
+from pygard.sim import experiments as E
 from pygard.core import ControlParams, Controller, MotionRestrictionMap, SpringForceMap
 from pygard.device import GardDeviceError, VirtualBench, encode_map
 from pygard.errors import GardTimeout

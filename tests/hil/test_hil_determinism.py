@@ -5,7 +5,7 @@ import numpy as np
 from gard_emulator import patient as P
 from gard_emulator.faults import CanDrop
 from hil_helpers import make_device
-from pygard import experiments as E
+from pygard.sim import experiments as E
 from pygard.core import ControlParams, Controller
 
 

@@ -21,7 +21,7 @@ from hil_helpers import (CIA402, GARD_OK, SOFT_MAX, assert_protective_stop,
                          assert_redetected_after_reset, assert_reset_recovers, assert_reset_refused,
                          assert_standstill, assert_stays_stopped, assert_within_soft_limits, boot)
 from pygard.errors import GardStateError
-from pygard.hil import EmulatedDevice
+from pygard.sim.hil import EmulatedDevice
 
 TPDO1_X = contract.COB_TPDO1 + contract.NODE_X
 TPDO1_Y = contract.COB_TPDO1 + contract.NODE_Y

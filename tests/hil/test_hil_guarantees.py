@@ -1,7 +1,7 @@
 """The core's guarantees on the emulated device (the firmware's tick, the CiA 402
 drives' velocity loop and SYNC/PDO latency, the 80 SPS load cell), host and MCU
 configuration: random maps (pygard.mapgen) and adversarial patients
-(pygard.guarantees) as in tests/test_guarantees.py, the handle's true position
+(pygard.sim.guarantees) as in tests/test_guarantees.py, the handle's true position
 from the emulator.
 
 On the hardware plant (gard_emulator.plant: PI drives with friction, ripple and the
@@ -18,10 +18,10 @@ import pytest
 from gard_emulator import patient as P
 from gard_emulator import plant as PL
 from hil_helpers import assert_clean_stop, boot
-from pygard import guarantees as G
+from pygard.sim import guarantees as G
 from pygard import mapgen, metrics
 from pygard.core import ControlParams, Controller, SpringForceMap
-from pygard.hil import EmulatedDevice
+from pygard.sim.hil import EmulatedDevice
 
 CONFIGS = {"host": None, "mcu": EmulatedDevice.MCU_CONFIG}
 F_MAX_N = 60.0   # guarantees.patient_force's largest push

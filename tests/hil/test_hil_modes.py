@@ -11,12 +11,12 @@ from gard_emulator import contract
 from gard_emulator import patient as P
 from hil_helpers import (CIA402, HOMING, HOMING_ZERO_TOL_MM, SOFT_MAX, STATE, assert_clean_stop,
                          assert_within_soft_limits, boot)
-from pygard import experiments as E
+from pygard.sim import experiments as E
 from pygard import maps, metrics
 from pygard.core import ControlParams, Controller, SpringForceMap, flag_names
 from pygard.names import MOTION_CORE_FLAG_SHIFT
 from pygard.errors import GardStateError
-from pygard.hil import EmulatedDevice
+from pygard.sim.hil import EmulatedDevice
 
 
 def start_mode(dev, start, mode, patient=None):

@@ -13,10 +13,10 @@ from hypothesis.stateful import RuleBasedStateMachine, initialize, invariant, ru
 from gard_emulator import faults as F
 from gard_emulator.patient import ConstantForce
 from gard_emulator.rig import Rig, RigConfig
-from pygard import experiments as E
+from pygard.sim import experiments as E
 from pygard.core import ControlParams, Controller, SpringForceMap
 from pygard.errors import GardError
-from pygard.hil import STATES, EmulatedDevice
+from pygard.sim.hil import STATES, EmulatedDevice
 
 SOFT_MIN, SOFT_MAX = (2.0, 2.0), (648.0, 548.0)
 MODES = ["powered", "transparent", "aan_hard", "aan_soft", "guided"]

@@ -24,7 +24,7 @@ from gard_emulator.hostile import HostileNode
 from pygard.core import ControlParams, Controller, MotionRestrictionMap, SpringForceMap
 from pygard.device import LIMITS, PARAMS, GardDeviceError, VirtualBench
 from pygard.errors import GardError
-from pygard.hil import STATES
+from pygard.sim.hil import STATES
 
 SDO_TIMEOUT_S = 0.1                   # the client's, virtual seconds
 HALT_LIMIT_S = SDO_TIMEOUT_S + 0.005  # one timeout (NMT STOPPED unseen), then the answer

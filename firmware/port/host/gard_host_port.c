@@ -3,7 +3,7 @@
 
 #include <stddef.h>
 
-/* Implemented in Python (pygard/hil.py) as cffi extern "Python+C". */
+/* Implemented in Python (pygard/sim/hil.py) as cffi extern "Python+C". */
 void gard_py_gpio_write(void *py, uint8_t pin, uint8_t level);
 uint8_t gard_py_gpio_read(void *py, uint8_t pin);
 uint64_t gard_py_delay_us(void *py, uint32_t us);

@@ -3,8 +3,8 @@ from __future__ import annotations
 
 import json
 
-from . import expr, maps, outputs
-from .core import MotionRestrictionMap, SpringForceMap
+from .. import expr, maps, outputs
+from ..core import MotionRestrictionMap, SpringForceMap
 
 BAND_MM = 0.5  # default trajectory width of --curve and --polyline
 

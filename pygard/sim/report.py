@@ -34,9 +34,9 @@ import numpy as np
 from gard_emulator import plant as P
 
 from . import experiments as E
-from . import outputs, progress, resources
+from .. import outputs, progress, resources
 from . import scenario as S
-from .errors import GardError, GardInvalidArgument
+from ..errors import GardError, GardInvalidArgument
 
 SCENARIOS = resources.scenarios_dir()  # the bundled scenarios (package data)
 
@@ -112,7 +112,7 @@ def _scenario(name: str, plant: str, scale: float) -> dict:
 
 def _run_task(task, booted=None) -> tuple:
     """One scenario on one plant: (key, metrics, telemetry or None, CPU s, clinical metrics).
-    ``booted``: a copy of the plant's booted device (pygard.scenario.boot) to run on; without
+    ``booted``: a copy of the plant's booted device (pygard.sim.scenario.boot) to run on; without
     it (via device, or no fork) the run boots its own."""
     name, plant, scale, out, via, force, keep = task
     t0 = time.process_time()
@@ -246,7 +246,7 @@ def _import_what_runs_import() -> None:
     import scipy.signal  # noqa: F401
     import scipy.spatial  # noqa: F401
 
-    from .store import telemetry  # noqa: F401
+    from ..store import telemetry  # noqa: F401
 
 
 def _fork(fn, path: Path) -> int:
@@ -625,7 +625,7 @@ def _plots(results, rows, plants, out: Path, scale: float) -> None:
 
 
 def _outside(m, pos):
-    from . import metrics
+    from .. import metrics
 
     d = metrics.distance_outside(m, pos)
     return np.where(np.isfinite(d), d, 0.0)
@@ -703,7 +703,7 @@ MAX_DOC_BYTES = 1 << 20
 
 def _doc_parts(path: Path) -> tuple:
     """(text before and including the begin marker, text from the end marker on) of a doc."""
-    from . import inputs
+    from .. import inputs
 
     text = inputs.read_bounded(path, MAX_DOC_BYTES, "--docs").decode("utf-8", errors="strict")
     if text.count(DOCS_BEGIN) != 1 or text.count(DOCS_END) != 1 or text.index(DOCS_BEGIN) > text.index(DOCS_END):
@@ -729,7 +729,7 @@ def _write(rows, results, plants, budget_plants, out: Path, seconds: float, via:
          "scenarios": summary}, indent=1, default=float).encode())
     how = ("driven over CANopen by pygard.device as a clinician's PC would: map upload, "
            "parameters, move to the start, mode, and the TPDO telemetry at 100 Hz" if via == "device" else
-           "driven directly (pygard.hil): deterministic for a seed, telemetry every tick")
+           "driven directly (pygard.sim.hil): deterministic for a seed, telemetry every tick")
     md = [
         "# GARD: the paper's experiments, hardware-in-the-loop, on two plants",
         "",

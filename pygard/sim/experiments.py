@@ -22,8 +22,8 @@ from typing import Callable, Optional
 
 import numpy as np
 
-from . import maps, metrics
-from .core import ControlParams, Controller, Plant, SpringForceMap
+from .. import maps, metrics
+from ..core import ControlParams, Controller, Plant, SpringForceMap
 
 RES_MM = 0.25
 DT_S = 0.001

@@ -20,11 +20,11 @@ import numpy as np
 
 from gard_emulator import contract
 
-from ._gard import ffi, lib
-from . import names, telemetry
-from .core import MODES, Controller
-from .errors import GardInvalidArgument, GardStateError, GardTimeout, check
-from .names import STATES  # noqa: F401  (re-exported: the device's states, from C)
+from .._gard import ffi, lib
+from .. import names, telemetry
+from ..core import MODES, Controller
+from ..errors import GardInvalidArgument, GardStateError, GardTimeout, check
+from ..names import STATES  # noqa: F401  (re-exported: the device's states, from C)
 
 
 # -- the HAL, as cffi callbacks. ``py`` is the device's handle. ---------------------

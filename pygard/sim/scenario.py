@@ -1,7 +1,7 @@
 """``gard sim SCENARIO``: one experiment from a scenario file, run hardware-in-the-loop.
 
 A scenario is a TOML (or JSON) file; the firmware runs on the emulated device
-(pygard.hil), boots, homes, moves to the start, runs the mode with the
+(pygard.sim.hil), boots, homes, moves to the start, runs the mode with the
 patient model and faults given, and the runner writes metrics (JSON) and the
 per-tick telemetry (NPZ). The format (``SCHEMA`` below is the whole of it:
 an unknown key, a value of the wrong type — a bool is not a number, a float
@@ -14,7 +14,7 @@ not a whole number — or out of its range is refused with its key path):
                                        #   or a profile with +name / -name imperfections
 
     [map]                              # required: exactly one source
-    shape = "circle"                   # a pygard.experiments shape (lemniscate, circle,
+    shape = "circle"                   # a pygard.sim.experiments shape (lemniscate, circle,
                                        #   hand_closed, hand_line), or one of:
     # curve = "x**2 + y**2 - 100**2"   #   trajectory f = 0 (mm, pygard/expr.py), with band_mm, extent
     # area = "..."                     #   F < 0, or a condition; with extent
@@ -77,10 +77,10 @@ from typing import Optional
 import numpy as np
 
 from . import experiments as E
-from . import expr, inputs, maps, metrics, outputs
-from . import schema as S
-from .core import MODES, SPRING_METHODS, ControlParams, Controller, MotionRestrictionMap, SpringForceMap
-from .errors import GardError, GardInvalidArgument
+from .. import expr, inputs, maps, metrics, outputs
+from .. import schema as S
+from ..core import MODES, SPRING_METHODS, ControlParams, Controller, MotionRestrictionMap, SpringForceMap
+from ..errors import GardError, GardInvalidArgument
 
 DEFAULT_EXTENT = E.EXTENT
 MAX_DURATION_S = 3600.0             # a scenario's time in the mode (telemetry is kept in memory)
@@ -440,7 +440,7 @@ def _map(sc: dict):
         return MotionRestrictionMap.load(resolve(sc, "file")), None
     if m.get("workspace"):
         return maps.from_area(lambda X, Y: -np.ones_like(X), ext, max(res, 1.0)), None
-    if "rom_stroke" in m:  # a seeded 'hand-drawn' ROM recording (pygard.experiments.hand_stroke)
+    if "rom_stroke" in m:  # a seeded 'hand-drawn' ROM recording (pygard.sim.experiments.hand_stroke)
         path = E.hand_stroke(int(m["rom_stroke"]), True, n=600, size_mm=float(m.get("size_mm", 120.0)))
         return maps.from_rom(path, ext, res, method=m.get("rom_method", "polygon")), None
     raise GardInvalidArgument(f"[map] needs one of {', '.join(MAP_SOURCES)}")
@@ -562,7 +562,7 @@ def run(sc: dict, out_dir: Optional[Path] = None, progress=None, via: str = "hil
 class Booted:
     """A device booted, homed and parked at READY_MM (boot()): what every HIL run starts from."""
 
-    dev: object            # pygard.hil.EmulatedDevice, no controller attached
+    dev: object            # pygard.sim.hil.EmulatedDevice, no controller attached
     boot_s: float          # emulated seconds from power-up to READY
 
 
@@ -570,7 +570,7 @@ def boot(plant, seed: int) -> Booted:
     """The emulated device of ``plant`` (a gard_emulator.plant.Plant) and ``seed``: powered up,
     booted, homed and moved to READY_MM, with no controller attached. Everything in it is a
     function of (plant, seed) alone — no scenario reaches it — so ``gard report`` boots it once
-    per plant and starts each of its runs from a copy (a fork, pygard.report); ``run`` boots it
+    per plant and starts each of its runs from a copy (a fork, pygard.sim.report); ``run`` boots it
     for each run. The two give the same run, bit for bit (tests/test_report.py)."""
     from gard_emulator import plant as P
     from gard_emulator.rig import Rig
@@ -692,7 +692,7 @@ def run_device(sc: dict, out_dir: Optional[Path] = None, progress=None, factor: 
     up on the rig directly, as the real world would be."""
     import uuid
 
-    from .device import EmulatedBench, GardDevice
+    from ..device import EmulatedBench, GardDevice
 
     if not plant_of(sc).ideal:
         # pygard.device.EmulatedBench builds its own rig (RigConfig(seed)): no plant setting yet

@@ -17,8 +17,8 @@ from typing import Optional
 
 import numpy as np
 
-from . import mapgen, metrics
-from .core import FLAGS, ControlParams, Controller, MotionRestrictionMap, Plant, SpringForceMap
+from .. import mapgen, metrics
+from ..core import FLAGS, ControlParams, Controller, MotionRestrictionMap, Plant, SpringForceMap
 
 DT_S = 0.001
 FLAG_REVERSED = FLAGS["reversed"]

@@ -6,13 +6,13 @@ import sys
 
 
 def _cmd_bench(a) -> int:
-    from . import bench
+    from .. import bench
 
     return bench.main(a.json, a.quick)
 
 
 def _cmd_demo(a) -> int:
-    from . import demo
+    from ..sim import demo
 
     return demo.main(quick=a.quick)
 
@@ -20,7 +20,8 @@ def _cmd_demo(a) -> int:
 def _cmd_sim(a) -> int:
     import json
 
-    from . import outputs, scenario
+    from .. import outputs
+    from ..sim import scenario
 
     sc = scenario.load(a.scenario, allow_outside=a.allow_outside)
     if a.plant is not None:  # the rig setting, over the scenario's own
@@ -35,7 +36,7 @@ def _cmd_sim(a) -> int:
 
 
 def _cmd_report(a) -> int:
-    from . import report
+    from ..sim import report
 
     return report.main(a.out, quick=a.quick, via=a.via, force=a.force, plant=a.plant, budget=not a.no_budget,
                        jobs=a.jobs, docs=a.docs)
@@ -66,10 +67,10 @@ def _cmd_device(a) -> int:
     from canopen.nmt import NmtError
     from canopen.sdo.exceptions import SdoError
 
-    from . import outputs
-    from .core import MotionRestrictionMap
-    from .device import GardDevice
-    from .errors import GardIOError
+    from .. import outputs
+    from ..core import MotionRestrictionMap
+    from ..device import GardDevice
+    from ..errors import GardIOError
 
     # The libraries' own log lines would be a second line on stderr: their
     # errors reach the user as the one-line message below.
@@ -140,7 +141,7 @@ def build_parser() -> argparse.ArgumentParser:
     d.add_argument("--quick", action="store_true", help="shorter runs")
     d.set_defaults(func=_cmd_demo)
     sm = sub.add_parser("sim", help="run one scenario file hardware-in-the-loop; metrics JSON + telemetry NPZ")
-    sm.add_argument("scenario", help="scenario file (.toml or .json), see pygard/scenario.py")
+    sm.add_argument("scenario", help="scenario file (.toml or .json), see pygard/sim/scenario.py")
     sm.add_argument("-o", "--out", default=None, help="folder for metrics.json and telemetry.npz")
     sm.add_argument("--via", choices=["hil", "device"], default="hil",
                     help="hil: drive the firmware directly (default); device: over CANopen")
@@ -180,11 +181,11 @@ def build_parser() -> argparse.ArgumentParser:
     from . import mapcli
 
     mapcli.add_parser(sub)
-    from .app import cli as appcli
+    from ..app import cli as appcli
 
     appcli.add_parser(sub)
 
-    from .store import cli as storecli
+    from ..store import cli as storecli
 
     storecli.add_parser(sub)
     return p
@@ -197,8 +198,8 @@ def _show_warning(message, category, filename, lineno, file=None, line=None):
 def main(argv=None) -> int:
     import warnings
 
-    from .errors import GardError
-    from .maps import GardMapWarning
+    from ..errors import GardError
+    from ..maps import GardMapWarning
 
     args = build_parser().parse_args(argv)
     with warnings.catch_warnings():  # (restores the warning machinery on return)
