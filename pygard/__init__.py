@@ -5,9 +5,9 @@ The front door: the library's public classes are attributes of the package
 ``pygard.GardError``...), imported on first use so that ``import pygard``
 (and the ``gard`` command line) stays cheap. The layers below it
 (docs/architecture.md): the C binding (``pygard._gard``, ``pygard.core``),
-maps and metrics, the device front-end (``pygard.frontend.Device``, its telemetry
-``pygard.telemetry``), the CANopen client (``pygard.device``, its named objects
-``pygard.device_od``), the package data (``pygard.resources``), simulation (``pygard.sim.hil``, ``pygard.sim.scenario``,
+maps and metrics, the device front-end (``pygard.device.frontend.Device``, its telemetry
+``pygard.device.telemetry``), the CANopen client (``pygard.device``, its named objects
+``pygard.device.od``), the package data (``pygard.resources``), simulation (``pygard.sim.hil``, ``pygard.sim.scenario``,
 ``pygard.sim.experiments``) and the CLI (``pygard.cli``).
 """
 import importlib
@@ -19,9 +19,9 @@ _EXPORTS = {
     "GardError": "errors", "GardInvalidArgument": "errors", "GardOutOfRange": "errors",
     "GardOutOfMemory": "errors", "GardStateError": "errors", "GardTimeout": "errors", "GardIOError": "errors",
     "GardDevice": "device", "GardDeviceError": "device",
-    "Device": "frontend", "Telemetry": "telemetry",
+    "Device": "device.frontend", "Telemetry": "device.telemetry",
 }
-_MODULES = ("maps", "metrics", "device", "device_od", "names", "errors", "frontend", "telemetry", "resources")
+_MODULES = ("maps", "metrics", "device", "names", "errors", "resources")
 
 __all__ = sorted(_EXPORTS) + list(_MODULES)
 

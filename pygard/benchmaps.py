@@ -4,7 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from . import mapgen, maps
+from .maps import gen as mapgen
+from . import maps
 from .core import MotionRestrictionMap
 
 W, H, RES = 2200, 1700, 0.25

@@ -231,9 +231,9 @@ class MotionRestrictionMap:
 
     # -- files ---------------------------------------------------------------
     def save(self, target) -> None:
-        """Save as .npz (pygard/mapfile.py) to a path, exactly that name, or
+        """Save as .npz (pygard/maps/file.py) to a path, exactly that name, or
         to a binary file object (the CLI opens its -o with pygard.outputs)."""
-        from . import mapfile
+        from .maps import file as mapfile
 
         if isinstance(target, (str, bytes, os.PathLike)):
             with open(target, "wb") as f:
@@ -244,7 +244,7 @@ class MotionRestrictionMap:
     @classmethod
     def load(cls, path, pool_tiles=None) -> "MotionRestrictionMap":
         """Read a map file; sizes are checked before anything is allocated."""
-        from . import mapfile
+        from .maps import file as mapfile
         from .errors import GardError
 
         mask, res, origin = mapfile.read(path)

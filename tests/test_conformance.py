@@ -19,7 +19,7 @@ import canopen
 import pytest
 from canopen.sdo.exceptions import SdoAbortedError
 
-from pygard import device_od
+from pygard.device import od as device_od
 from pygard.core import ControlParams, Controller, MotionRestrictionMap
 from pygard.device import EDS, EmulatedBench
 

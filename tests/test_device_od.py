@@ -11,7 +11,7 @@ from pathlib import Path
 import canopen
 import pytest
 
-from pygard import device_od
+from pygard.device import od as device_od
 from pygard._gard import ffi, lib
 from pygard.device import EDS
 

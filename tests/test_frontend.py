@@ -1,4 +1,4 @@
-"""One device front-end (pygard/frontend.py): the CANopen client and the
+"""One device front-end (pygard/device/frontend.py): the CANopen client and the
 emulated device answer the same verbs with the same arguments, return types
 and errors, and one script runs on either — here on the same emulated device,
 first directly, then through canopen on its bus."""
@@ -11,10 +11,10 @@ from pygard import ControlParams, Controller
 from pygard.device import GardDevice, VirtualBench
 from pygard.errors import GardInvalidArgument, GardTimeout
 from pygard.sim.experiments import shape
-from pygard.frontend import Device
+from pygard.device.frontend import Device
 from pygard.sim.hil import EmulatedDevice
 from pygard.names import STATES
-from pygard.telemetry import Telemetry
+from pygard.device.telemetry import Telemetry
 
 MEMBERS = [n for n in vars(Device) if not n.startswith("_")]
 

@@ -1,7 +1,7 @@
 """The core's guarantees (gard_ievc.h, gard_guard.h, docs/algorithms.md) on
 maps and patients drawn at random: mazes with dead ends, 1-3 mm bands along
 free curves, spirals, Fourier closed curves, hairpins, crossings, star-shaped
-areas (pygard.mapgen), at 0.25-1 mm cells; adversarial patients of 0-60 N
+areas (pygard.maps.gen), at 0.25-1 mm cells; adversarial patients of 0-60 N
 and 1-30 kg (pygard.sim.guarantees). Each finding of the issue that asked for
 them is also a regression test here."""
 import numpy as np
@@ -9,7 +9,8 @@ import pytest
 from hypothesis import example, given, settings, strategies as st
 
 from pygard.sim import guarantees as G
-from pygard import mapgen, metrics
+from pygard.maps import gen as mapgen
+from pygard import metrics
 from pygard.core import FLAGS, ControlParams, Controller, MotionRestrictionMap, Plant, RingCache, SpringForceMap
 from pygard.errors import GardInvalidArgument
 

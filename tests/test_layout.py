@@ -7,11 +7,12 @@ from pathlib import Path
 
 import pytest
 
-from pygard import device, device_od
+from pygard import device
+from pygard.device import od as device_od
 
-PYGARD = Path(device.__file__).resolve().parent
+PYGARD = Path(device.__file__).resolve().parent.parent
 # The client and the app: everything that talks to a device over CANopen.
-CLIENT_FILES = [PYGARD / "device.py", *sorted((PYGARD / "app").rglob("*.py"))]
+CLIENT_FILES = [PYGARD / "device" / "__init__.py", PYGARD / "device" / "frontend.py", *sorted((PYGARD / "app").rglob("*.py"))]
 
 
 def raw_indices(source: str) -> list:
@@ -36,7 +37,7 @@ def test_the_detector_finds_indices_in_code_and_not_in_words():
 def test_no_raw_object_index_in_the_client(path):
     found = raw_indices(path.read_text())
     assert not found, (f"{path.name}: raw object indices {found}; use the generated names "
-                       "(pygard.device_od.ENTRIES: dev.get(name), dev.set(name, value))")
+                       "(pygard.device.od.ENTRIES: dev.get(name), dev.set(name, value))")
 
 
 def test_cob_ids_agree_with_the_generated_dictionary():

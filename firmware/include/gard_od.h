@@ -2,7 +2,7 @@
  * gard_od.h - the object dictionary as data (the shape of CANopenNode's OD):
  * each entry of the controller's dictionary is a row of one constant table,
  * firmware/src/device_od_table.c, generated together with firmware/gard.eds,
- * pygard/device_od.py and the tables of docs/device-od.md from one
+ * pygard/device/od.py and the tables of docs/device-od.md from one
  * description, firmware/od/objects.toml (firmware/od/gen_od.py).
  *
  * A row says where the value lives (a member of gard_fw_t or of the host's

@@ -6,7 +6,7 @@
 Reads firmware/od/objects.toml and writes:
   firmware/src/device_od_table.c, firmware/src/device_od_table.h  the table the firmware walks
   firmware/gard.eds                                               the EDS of a CANopen master
-  pygard/device_od.py                                             pygard's named objects
+  pygard/device/od.py                                             pygard's named objects
   docs/device-od.md (between its od-* markers)                    the object tables
 
 Defaults, limits and constants that the C code states (the controller's
@@ -34,7 +34,7 @@ SOURCE = ROOT / "firmware" / "od" / "objects.toml"
 OUT_C = ROOT / "firmware" / "src" / "device_od_table.c"
 OUT_H = ROOT / "firmware" / "src" / "device_od_table.h"
 OUT_EDS = ROOT / "firmware" / "gard.eds"
-OUT_PY = ROOT / "pygard" / "device_od.py"
+OUT_PY = ROOT / "pygard" / "device" / "od.py"
 OUT_DOC = ROOT / "docs" / "device-od.md"
 
 TYPES = {  # name: (EDS data type, bytes, struct format, C type)

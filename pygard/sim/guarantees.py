@@ -6,7 +6,7 @@ before: pushes into walls and corners, slides along walls into dead ends,
 sudden reversals, spikes after rest, erratic force and a hand that drags
 toward random targets; virtual masses 1-30 kg. Runs use the core's plant
 (``gard_sim.h``: per-axis a_max and velocity lag) at 1 kHz through
-:meth:`pygard.core.Controller.run`, maps from :mod:`pygard.mapgen`. The
+:meth:`pygard.core.Controller.run`, maps from :mod:`pygard.maps.gen`. The
 tests (``tests/test_guarantees.py``) and ``gard bench`` (section
 ``guarantees``) call the same functions with the same seeds.
 """
@@ -17,7 +17,8 @@ from typing import Optional
 
 import numpy as np
 
-from .. import mapgen, metrics
+from ..maps import gen as mapgen
+from .. import metrics
 from ..core import FLAGS, ControlParams, Controller, MotionRestrictionMap, Plant, SpringForceMap
 
 DT_S = 0.001

@@ -21,7 +21,8 @@ import numpy as np
 from gard_emulator import contract
 
 from .._gard import ffi, lib
-from .. import names, telemetry
+from .. import names
+from ..device import telemetry
 from ..core import MODES, Controller
 from ..errors import GardInvalidArgument, GardStateError, GardTimeout, check
 from ..names import STATES  # noqa: F401  (re-exported: the device's states, from C)
@@ -97,7 +98,7 @@ _COLS = ("tick", "t_us", "state", "first_fault", "faults", "motion_flags",
 @dataclass(kw_only=True)
 class Telemetry(telemetry.Telemetry):
     """Per-tick records of a run (one row per firmware tick): the one schema
-    (pygard/telemetry.py, here with the handle's true position and a
+    (pygard/device/telemetry.py, here with the handle's true position and a
     (n, 3) force) and the firmware's internals of each tick."""
 
     COMMAND_LAG_ROWS: ClassVar[int] = 1  # a tick's command is measured in the next tick

@@ -604,7 +604,7 @@ def run_on(sc: dict, built: Built, booted: Booted, out_dir: Optional[Path] = Non
 
 def run_with(sc: dict, built: Built, dev, world, progress=None, via: str = "") -> dict:
     """The one scenario runner: a built scenario on any device in READY
-    (pygard.frontend.Device: the emulated device, or a controller over
+    (pygard.device.frontend.Device: the emulated device, or a controller over
     CANopen) in the world it moves in (the emulator's rig: its clock, the
     patient's hand and the injected faults, set up directly as the real world
     would be). The device takes the scenario's controller (Device.load), moves

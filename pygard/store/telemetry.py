@@ -53,7 +53,7 @@ NAMES = tuple(c[0] for c in COLUMNS)
 HEADER = ",".join(NAMES) + "\n"
 SUFFIX = ".csv.gz"
 PARTIAL = "partial"
-# Telemetry objects (pygard.telemetry.Telemetry: the CANopen client's; pygard.sim.hil's
+# Telemetry objects (pygard.device.telemetry.Telemetry: the CANopen client's; pygard.sim.hil's
 # adds its per-tick columns) are read by attribute: the column(s) each one fills.
 _ATTRS = (("t_s", ("t_s",)), ("pos_mm", ("x_mm", "y_mm")), ("true_pos_mm", ("x_mm", "y_mm")),
           ("vel_mm_s", ("vx_mm_s", "vy_mm_s")), ("force_n", ("fx_n", "fy_n")),

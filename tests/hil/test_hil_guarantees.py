@@ -1,6 +1,6 @@
 """The core's guarantees on the emulated device (the firmware's tick, the CiA 402
 drives' velocity loop and SYNC/PDO latency, the 80 SPS load cell), host and MCU
-configuration: random maps (pygard.mapgen) and adversarial patients
+configuration: random maps (pygard.maps.gen) and adversarial patients
 (pygard.sim.guarantees) as in tests/test_guarantees.py, the handle's true position
 from the emulator.
 
@@ -19,7 +19,8 @@ from gard_emulator import patient as P
 from gard_emulator import plant as PL
 from hil_helpers import assert_clean_stop, boot
 from pygard.sim import guarantees as G
-from pygard import mapgen, metrics
+from pygard.maps import gen as mapgen
+from pygard import metrics
 from pygard.core import ControlParams, Controller, SpringForceMap
 from pygard.sim.hil import EmulatedDevice
 

@@ -32,9 +32,9 @@ from typing import Callable, Optional, Sequence
 
 import numpy as np
 
-from . import inputs
-from .core import MotionRestrictionMap, check_cells
-from .errors import GardInvalidArgument
+from .. import inputs
+from ..core import MotionRestrictionMap, check_cells
+from ..errors import GardInvalidArgument
 
 Extent = Sequence[float]  # (x0, x1, y0, y1) in mm
 

@@ -20,8 +20,8 @@ from typing import Callable, Optional
 
 import numpy as np
 
-from .core import MotionRestrictionMap
-from . import maps
+from ..core import MotionRestrictionMap
+from .. import maps
 
 WORKSPACE_MM = (650.0, 550.0)
 KINDS = ("maze", "band", "spiral", "fourier", "hairpin", "crossing", "star")

@@ -21,8 +21,8 @@ import zlib
 
 import numpy as np
 
-from .errors import GardInvalidArgument
-from .inputs import regular_file
+from ..errors import GardInvalidArgument
+from ..inputs import regular_file
 
 _MEMBERS = ("bits", "width", "height", "res_mm", "origin_mm")
 # The largest map file read: MAX_CELLS packed bits are 8 MB even stored
@@ -40,7 +40,7 @@ def write(m, target) -> None:
 
 def read(path):
     """(mask (height, width) bool, res_mm, origin_mm) of a map file."""
-    from .core import check_cells
+    from ..core import check_cells
 
     def bad(why):
         return GardInvalidArgument(f"{path}: not a GARD map file ({why})")

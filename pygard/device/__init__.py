@@ -24,11 +24,12 @@ from typing import Callable, Optional
 
 import numpy as np
 
-from . import device_od, maps, resources
+from . import od as device_od
+from .. import maps, resources
 from .telemetry import Telemetry
-from .core import MODES, SPRING_METHODS, ControlParams, MotionRestrictionMap
-from .names import FAULTS, MOTION_FLAG_ARRIVED, STATES, fault_names
-from .errors import GardError, GardInvalidArgument, GardIOError, GardStateError, GardTimeout
+from ..core import MODES, SPRING_METHODS, ControlParams, MotionRestrictionMap
+from ..names import FAULTS, MOTION_FLAG_ARRIVED, STATES, fault_names
+from ..errors import GardError, GardInvalidArgument, GardIOError, GardStateError, GardTimeout
 
 NODE_ID = device_od.NODE_ID
 RECORD_MAX_S = 3600.0  # longest record(): one therapy session; ~37 MB of rows at 100 Hz
@@ -65,7 +66,7 @@ def abort_text(code: int) -> str:
     return SdoAbortedError.CODES.get(int(code), "abort")
 
 
-# The objects by name (pygard/device_od.py, generated from firmware/od/objects.toml):
+# The objects by name (pygard/device/od.py, generated from firmware/od/objects.toml):
 # the client holds no index, sub-index or type of its own.
 OBJECTS = device_od.ENTRIES
 PARAMS = device_od.PARAMS  # mode parameters, the names set_params takes
@@ -84,7 +85,7 @@ def _entry(name: str) -> device_od.Entry:
         return OBJECTS[name]
     except (KeyError, TypeError):
         raise GardInvalidArgument(f"unknown device object {name!r}; the object dictionary names "
-                                  f"are in pygard.device_od.ENTRIES (docs/device-od.md)") from None
+                                  f"are in pygard.device.od.ENTRIES (docs/device-od.md)") from None
 
 
 class GardDeviceError(GardError):
@@ -395,7 +396,7 @@ class GardDevice:
             f.write(data)
 
     def get(self, name: str):
-        """Read an object by its name (pygard.device_od.ENTRIES, docs/device-od.md)."""
+        """Read an object by its name (pygard.device.od.ENTRIES, docs/device-od.md)."""
         e = _entry(name)
         return self.read(e.index, e.sub, e.fmt)
 
@@ -822,7 +823,7 @@ class EmulatedBench:
                  all_frames: bool = False, mcu: bool = False):
         from gard_emulator.rig import Rig, RigConfig
 
-        from .sim.hil import EmulatedDevice
+        from ..sim.hil import EmulatedDevice
 
         # Like a PC adapter's acceptance filter: only the controller's frames
         # (the drives' 7 frames per ms would cost the PC side more than the
@@ -925,7 +926,7 @@ class VirtualBench:
                  device_class=None):
         from gard_emulator.rig import Rig, RigConfig
 
-        from .sim.hil import EmulatedDevice
+        from ..sim.hil import EmulatedDevice
 
         self.rig = Rig(rig_config or RigConfig(seed=seed), patient=patient)
         # device_class: an EmulatedDevice subclass (e.g. the HIL tests' wire monitor)

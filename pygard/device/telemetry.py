@@ -1,4 +1,4 @@
-"""One telemetry schema for every device front-end (pygard/frontend.py).
+"""One telemetry schema for every device front-end (pygard/device/frontend.py).
 
 A run's telemetry as numpy arrays, one row per sample, in the device's time:
 the CANopen client's rows are the TPDO sets (100 Hz, pygard.device), the

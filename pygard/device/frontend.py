@@ -10,7 +10,7 @@ the names, arguments, return types and errors are the same:
 - a refused command raises a ``GardError`` (GardStateError: not in this state;
   GardDeviceError over CANopen: the device's abort code), a wait that runs out
   GardTimeout;
-- ``record`` returns the one telemetry schema, ``pygard.telemetry.Telemetry``
+- ``record`` returns the one telemetry schema, ``pygard.device.telemetry.Telemetry``
   (columns the source cannot know are None: the handle's true position on
   hardware).
 """
