@@ -79,7 +79,7 @@ def time_steps(mrm, spring, mode, n=20000, start=(0.0, 0.0)) -> dict:
     c = Controller(mrm, mode_params(mode), spring=spring if mode in ("aan_soft", "guided") else None)
     c.set_mode(mode, start)
     ns = np.zeros(n, dtype=np.uint64)
-    check(lib.gard_bench_steps(c._c, inputs, n, ffi.from_buffer("uint64_t[]", ns)), "bench steps")
+    check(lib.gard_bench_steps(c.cdata, inputs, n, ffi.from_buffer("uint64_t[]", ns)), "bench steps")
     ns = ns.astype(np.float64)
     return {"median": float(np.median(ns)), "p99": float(np.percentile(ns, 99)),
             "p9999": float(np.percentile(ns, 99.99)), "max": float(ns.max()),

@@ -56,6 +56,16 @@ def _f32_xy(points, what: str) -> np.ndarray:
     return a
 
 
+class _CBacked:
+    """A Python object that owns a C object of the core (``_c``, a cffi pointer)."""
+
+    @property
+    def cdata(self):
+        """The C object (a cffi pointer) for direct calls into ``pygard._gard``;
+        owned by this object and valid while it lives."""
+        return self._c
+
+
 @dataclass(frozen=True)
 class Rect:
     """A rectangle of map cells [x0, x1) x [y0, y1) touched by an edit."""
@@ -70,7 +80,7 @@ class Rect:
         return self.x1 <= self.x0 or self.y1 <= self.y0
 
 
-class MotionRestrictionMap:
+class MotionRestrictionMap(_CBacked):
     """The paper's Motion Restriction Map: permitted (True) / prohibited cells.
 
     ``width`` x ``height`` cells of ``res_mm``; cell (0, 0) has its corner at
@@ -261,7 +271,7 @@ class MotionRestrictionMap:
 SPRING_METHODS = {"distance": 0, "paper": 1}
 
 
-class SpringForceMap:
+class SpringForceMap(_CBacked):
     """The Spring Force Map of a Motion Restriction Map (paper §5.3).
 
     ``zone_mm`` is the impedance zone width (L_max); ``shift`` makes a field
@@ -315,6 +325,21 @@ class SpringForceMap:
         return (int(self._c.grid.height), int(self._c.grid.width))
 
     @property
+    def shift(self) -> int:
+        """A field cell is 2**shift map cells."""
+        return int(self._c.shift)
+
+    @property
+    def tiles_used(self) -> int:
+        """Tiles of the field's pool in use (uniform tiles take none)."""
+        return int(self._c.grid.used)
+
+    @property
+    def scratch(self) -> tuple:
+        """(cffi buffer, bytes): the build and update scratch this field owns."""
+        return self._scratch, self._scratch_bytes
+
+    @property
     def bytes_used(self) -> int:
         g = self._c.grid
         return int(g.tiles_x) * int(g.tiles_y) * 2 + int(g.used) * self._tile_bytes
@@ -348,7 +373,7 @@ class SpringForceMap:
         return out
 
 
-class RingCache:
+class RingCache(_CBacked):
     """IEVC circle offsets for radii r_min..r_max (Algorithm 4's circleMap)."""
 
     def __init__(self, r_min: int = 2, r_max: int = 64):
@@ -534,7 +559,7 @@ class Trace:
     flags: np.ndarray
 
 
-class Controller:
+class Controller(_CBacked):
     """The GARD mode controller (gard_ctrl.h) on a map, with optional spring field."""
 
     def __init__(self, mrm: MotionRestrictionMap, params: Optional[ControlParams] = None,

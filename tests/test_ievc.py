@@ -15,10 +15,10 @@ def ievc(m, p, v, lookahead=0.02, variant=0, brake=1600.0, centerline=0, wall=80
     prm = ffi.new("gard_ievc_params_t *", {"lookahead_s": lookahead, "recovery_speed_mm_s": 10.0,
                                             "brake_mm_s2": brake, "wall_decel_mm_s2": wall,
                                             "variant": variant, "centerline": centerline})
-    view = lib.gard_view_of_map(m._c)
+    view = lib.gard_view_of_map(m.cdata)
     out = ffi.new("float[2]")
     flags = ffi.new("uint32_t *")
-    check(lib.gard_ievc_step(prm, RINGS._c, m._c, ffi.new("gard_view_t *", view), list(p), list(v), out, flags),
+    check(lib.gard_ievc_step(prm, RINGS.cdata, m.cdata, ffi.new("gard_view_t *", view), list(p), list(v), out, flags),
           "ievc")
     return np.array([out[0], out[1]], dtype=np.float64), int(flags[0])
 

@@ -56,7 +56,7 @@ def impedance(s, p, v, f_in, k=1.0, c=0.0):
     fo = ffi.new("float[2]")
     sp = ffi.new("float[2]")
     flags = ffi.new("uint32_t *")
-    check(lib.gard_impedance_step(prm, s._c, list(p), list(v), list(f_in), fo, sp, flags), "impedance")
+    check(lib.gard_impedance_step(prm, s.cdata, list(p), list(v), list(f_in), fo, sp, flags), "impedance")
     return np.array([sp[0], sp[1]]), int(flags[0])
 
 

@@ -88,7 +88,7 @@ def points_checked(points, what: str = "trajectory", min_points: int = 2) -> np.
     return pts
 
 
-def _width_checked(width_mm, what="band width") -> float:
+def width_checked(width_mm, what="band width") -> float:
     try:
         w = float(width_mm)
     except (TypeError, ValueError):
@@ -107,7 +107,7 @@ def workspace(grid: Grid) -> LibraryMap:
 def trajectory(grid: Grid, points, width_mm: float, closed: bool = False, name: str = "drawn") -> LibraryMap:
     """A band of ``width_mm`` along a polyline (round joins and caps)."""
     pts = points_checked(points)
-    w = _width_checked(width_mm)
+    w = width_checked(width_mm)
     m = maps.from_polyline(pts, w, grid.extent, grid.res_mm, closed=closed)
     return LibraryMap(name, m, "trajectory", pts, closed, w, ref="app:drawn")
 
@@ -128,7 +128,7 @@ def equation(grid: Grid, text: str, kind: str = "curve", band_mm: float = 1.0) -
     """``kind="curve"``: permitted within band/2 of f(x, y) = 0; ``"area"``: F(x, y) < 0."""
     f = expr.parse(text, "equation", kind=expr.NUMBER if kind == "curve" else None)
     if kind == "curve":
-        m = maps.from_implicit(f, _width_checked(band_mm), grid.extent, grid.res_mm)
+        m = maps.from_implicit(f, width_checked(band_mm), grid.extent, grid.res_mm)
     elif kind == "area":
         m = maps.from_area(f, grid.extent, grid.res_mm)
     else:
@@ -164,7 +164,7 @@ def png(grid: Grid, data: bytes, res_mm: float = 1.0, origin_mm=(0.0, 0.0), inve
         # by a cell or two, and text or a PDF is a wrong file, not a map
         raise GardInvalidArgument(f"PNG: the file is not a PNG ({_looks_like(data)}); "
                                   "save the map as PNG (dark = permitted)")
-    r = _width_checked(res_mm, "PNG pixel size")
+    r = width_checked(res_mm, "PNG pixel size")
     src = maps.from_image(io.BytesIO(data), r, tuple(float(v) for v in origin_mm),
                           permitted="light" if invert else "dark")
     m = maps.onto_grid(src, grid.width, grid.height, grid.res_mm)

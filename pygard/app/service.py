@@ -1014,7 +1014,7 @@ class AppService:
 
         if tool in ("trajectory", "paint", "erase"):
             pts = library.points_checked(points, f"{tool} stroke", 1)
-            w = library._width_checked(width_mm, f"{tool} width")
+            w = library.width_checked(width_mm, f"{tool} width")
             edits = polyline_edits(pts.tolist(), w, permitted=tool != "erase")
         elif tool in ("rect_paint", "rect_erase"):
             try:

@@ -86,7 +86,7 @@ class TelemetryTap:
     def _on_tpdo5(self, can_id, data, timestamp) -> None:
         if not self._active:
             return
-        latest = self.dev._latest  # decoded by the client from TPDO1..4 of this set
+        latest = self.dev.latest  # decoded by the client from TPDO1..4 of this set
         state, mode, fault, flags = latest["status"]
         with self._lock:
             seq = self.seq

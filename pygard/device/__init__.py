@@ -776,6 +776,13 @@ class GardDevice:
     def position_mm(self) -> tuple:
         return self._latest["pos"]
 
+    @property
+    def latest(self) -> dict:
+        """The newest TPDO set as decoded so far: "pos" (mm), "vel" (mm/s), "force"
+        (N, x y z), "status" (state, mode, first fault, flags); a TPDO5
+        subscriber reads the set it completes."""
+        return self._latest
+
     def record(self, seconds: Optional[float] = None, until: Optional[Callable[[], bool]] = None,
                poll_s: float = 0.02) -> Telemetry:
         """Collect the TPDO stream (>= 100 Hz) for ``seconds`` (finite, > 0,

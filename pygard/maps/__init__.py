@@ -392,7 +392,7 @@ def to_image(m: MotionRestrictionMap, target, spring=None) -> None:
     if spring is not None:
         field = spring.to_array().astype(np.float64)
         if field.shape != m.shape:
-            k = 2 ** int(spring._c.shift)
+            k = 2 ** spring.shift
             field = np.kron(field, np.ones((k, k)))[: m.height, : m.width]
         img = (field).clip(0, 255)
         img[m.to_mask()] = 0

@@ -102,7 +102,7 @@ def outer_mask(scene: mapgen.Scene, spring: Optional[SpringForceMap]) -> MotionR
         return scene.map
     m = scene.map
     f = spring.to_array()
-    k = 2 ** int(spring._c.shift)
+    k = 2 ** spring.shift
     if k > 1:
         f = np.kron(f, np.ones((k, k), dtype=np.uint8))[: m.height, : m.width]
     return MotionRestrictionMap.from_mask(f < 255, m.res_mm, m.origin_mm)

@@ -244,10 +244,10 @@ class EmulatedDevice:
         host link edits them in place) and a map-upload staging buffer."""
         spring = controller.spring
         if spring is not None:
-            field, scratch, nbytes = spring._c, spring._scratch, spring._scratch_bytes
+            field, (scratch, nbytes) = spring.cdata, spring.scratch
         else:
             field, scratch, nbytes = ffi.NULL, ffi.NULL, 0
-        check(lib.gard_fw_attach_core(self.fw, controller._c, controller.map._c, field, scratch, nbytes),
+        check(lib.gard_fw_attach_core(self.fw, controller.cdata, controller.map.cdata, field, scratch, nbytes),
               "attach controller")
         self._upload = ffi.new("uint8_t[]", max(1, int(upload_bytes)))
         check(lib.gard_fw_set_upload_buffer(self.fw, self._upload, int(upload_bytes)), "upload buffer")

@@ -38,7 +38,7 @@ def circle_map(r_mm: float = 100.0) -> MotionRestrictionMap:
 
 def field_tiles(m: MotionRestrictionMap) -> int:
     """Mixed tiles of the spring field the device builds for map m."""
-    return int(SpringForceMap(m, ZONE_MM, shift=SHIFT)._c.grid.used)
+    return SpringForceMap(m, ZONE_MM, shift=SHIFT).tiles_used
 
 
 class Wire:
@@ -277,14 +277,14 @@ def test_a_commit_that_cannot_build_its_field_installs_nothing(mcu):
     field = ctrl.spring
     bench, dev, wire = make(mcu, ctrl=ctrl)
     before = dev.map_info()
-    tiles_before = field._c.grid.used
+    tiles_before = field.tiles_used
     cells_before = field.to_array().copy()
     with pytest.raises(GardDeviceError) as e:
         dev.upload_map(circle_map(120.0))
     assert e.value.abort_code == 0x05040005
     dev.record(0.6)                         # an MCU rebuilds the old field tile by tile
     assert dev.map_info() == before
-    assert field.valid and field._c.grid.used == tiles_before
+    assert field.valid and field.tiles_used == tiles_before
     assert np.array_equal(field.to_array(), cells_before)     # bit for bit
     dev.move_to(325.0, 375.0, speed_mm_s=100)
     dev.run("aan_soft")
