@@ -29,7 +29,10 @@ def console(browser, app_server):
 
 def test_console_shows_the_state_in_words_and_homes(app_server, console, shots):
     state = console.get_by_role("status", name="Device state")
-    assert state.inner_text() in ("not homed: press Home", "homing…")
+    # the emulated device boots at real time (calibrating, configuring the drives: the page
+    # says each); past its boot it asks for homing, or is homing already
+    wait_until(lambda: state.inner_text() in ("not homed: press Home", "homing…"), 30,
+               lambda: f"the state in words after the boot: {state.inner_text()!r}")
     console.get_by_role("button", name="Home").click()
     wait_until(lambda: firmware(app_server).state == "ready", 40, "the device homed")
     console.wait_for_function("window.gard.status.words === 'ready'", timeout=30000)
