@@ -602,7 +602,7 @@ def run_on(sc: dict, built: Built, booted: Booted, out_dir: Optional[Path] = Non
     return res
 
 
-def run_with(sc: dict, built: Built, dev, world, progress=None, via: str = "") -> dict:
+def run_with(sc: dict, built: Built, dev, world, progress=None) -> dict:
     """The one scenario runner: a built scenario on any device in READY
     (pygard.device.frontend.Device: the emulated device, or a controller over
     CANopen) in the world it moves in (the emulator's rig: its clock, the
@@ -618,7 +618,7 @@ def run_with(sc: dict, built: Built, dev, world, progress=None, via: str = "") -
     _schedule_faults(sc, world, t0_us)
     dev.run(sc["mode"]["name"])
     if progress:
-        progress(f"{sc['name']}: running {sc['duration_s']} s of {sc['mode']['name']}{via}")
+        progress(f"{sc['name']}: running {sc['duration_s']} s of {sc['mode']['name']}")
     tel = dev.record(float(sc["duration_s"]))
     res = evaluate(sc, built, tel)
     res.update({"name": sc["name"], "final_state": dev.state, "faults": dev.faults,
@@ -716,7 +716,8 @@ def run_device(sc: dict, out_dir: Optional[Path] = None, progress=None, factor: 
                 dev.home()
             dev.wait_state("ready", timeout_s=60)
             boot_s = bench.rig.now_us() / 1e6
-            res = run_with(sc, built, dev, bench.rig, progress, via=" over CANopen")
+            res = run_with(sc, built, dev, bench.rig,
+                           progress and (lambda text: progress(text + " over CANopen")))
     res.update({"via": "device", "plant": "ideal", "boot_and_home_s": boot_s,
                 "telemetry_rows": len(res["_telemetry"])})
     if out_dir is not None:
