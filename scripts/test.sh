@@ -60,8 +60,5 @@ diff build/golden-host.txt build/golden-target.txt \
 if [ $# -gt 0 ]; then
   exec .venv/bin/python -m pytest "$@"
 fi
-# (the console's browser tests in a process of their own: an emulated device booted after
-# them in the same process stayed in "configuring the drives", not yet understood: issue 12)
-.venv/bin/python -m pytest -m realtime --ignore=tests/app/test_app_console.py
-.venv/bin/python -m pytest tests/app/test_app_console.py
+.venv/bin/python -m pytest -m realtime
 .venv/bin/python -m pytest -m "not realtime" -n 2 --dist loadfile

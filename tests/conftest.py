@@ -14,7 +14,7 @@ settings.load_profile(os.environ.get("HYPOTHESIS_PROFILE", "ci"))
 # real-time emulated bench with its SDO timeouts and heartbeats. scripts/test.sh
 # runs them alone, the others (virtual time, pure computation) in two processes:
 # a test on the wall clock that shares the CPU with another can miss its timing.
-REALTIME = ("app/", "test_device.py", "emulator/test_emu_canbus.py", "emulator/test_emu_canopen.py")
+REALTIME = ("app/test_app_", "test_device.py", "emulator/test_emu_canbus.py", "emulator/test_emu_canopen.py")
 _HERE = __import__("pathlib").Path(__file__).parent
 
 

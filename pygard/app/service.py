@@ -196,6 +196,8 @@ class AppService:
         self.halted_for_presence = 0
         self.presence_timeout_s = PRESENCE_TIMEOUT_S  # the browser tests give a loaded machine's pages longer
         self._refresh_pending = False
+        self._refresh_again = False
+        self._refresh_task = None
         self._watch_task = None
         self.trace: Optional[StageTrace] = None       # gard bench's latency stages (trace.py), else off
 
@@ -310,15 +312,25 @@ class AppService:
         self.broadcast(self.status_message())
 
     def _schedule_refresh(self) -> None:
-        if not self._refresh_pending:
-            self._refresh_pending = True
+        # A change seen while a refresh is on its way is read again after it:
+        # that refresh may have read the state before the change (a boot that
+        # went from configuring to homing between its reads stayed
+        # "configuring" on the page until the next change).
+        if self._refresh_pending:
+            self._refresh_again = True
+            return
+        self._refresh_pending = True
 
-            async def go():
-                try:
+        async def go():
+            try:
+                while True:
+                    self._refresh_again = False
                     await self.refresh()
-                finally:
-                    self._refresh_pending = False
-            asyncio.ensure_future(go())
+                    if not self._refresh_again:
+                        break
+            finally:
+                self._refresh_pending = False
+        self._refresh_task = asyncio.ensure_future(go())   # the loop keeps tasks weakly only
 
     def state_words(self) -> str:
         st = self.status
