@@ -8,12 +8,12 @@ bash scripts/setup.sh
 build=build/host
 cmake -S . -B "$build" -DCMAKE_BUILD_TYPE=Release >/dev/null
 cmake --build "$build" -j2
-ctest --test-dir "$build" --output-on-failure
+ctest --test-dir "$build" --output-on-failure -j2
 
 # The same C tests under AddressSanitizer + UndefinedBehaviorSanitizer.
 cmake -S . -B build/sanitize -DCMAKE_BUILD_TYPE=Debug -DGARD_SANITIZE=ON >/dev/null
 cmake --build build/sanitize -j2
-ctest --test-dir build/sanitize --output-on-failure
+ctest --test-dir build/sanitize --output-on-failure -j2
 
 bash scripts/analyze.sh c_core firmware
 
@@ -36,7 +36,7 @@ cmake -S . -B build/stm32f405 -DCMAKE_TOOLCHAIN_FILE=cmake/arm-none-eabi.cmake \
   -DCMAKE_BUILD_TYPE=MinSizeRel -DGARD_FW_QEMU_TESTS=ON >/dev/null
 cmake --build build/stm32f405 -j2
 # The firmware's C unit tests on an emulated Cortex-M4F (qemu mps2-an386).
-ctest --test-dir build/stm32f405/firmware --output-on-failure | tail -n 3
+ctest --test-dir build/stm32f405/firmware --output-on-failure -j2 | tail -n 3
 echo "Cortex-M4F object sizes (text data bss):"
 find build/stm32f405 -name '*.a' -exec arm-none-eabi-size -t {} + | tail -n 1
 
