@@ -257,3 +257,46 @@ def test_a_guided_point_started_beyond_reach_of_the_path_holds_lost_without_turn
     assert np.all(tr.flags[10:] & FLAGS["lost"])
     assert not np.any(tr.flags & FLAGS["reversed"])
     assert np.hypot(*(tr.pos_mm[-1] - np.asarray(start))) < 5.0
+
+
+
+def _corner_run(turn_deg, band_mm, heading_rad, mode, res=0.25):
+    """Two 60 mm strokes meeting at a corner (the second turned by turn_deg),
+    as a therapist draws them, in a band_mm band; Powered or guided with a
+    passive hand (pygard.sim.guarantees.powered_run)."""
+    a, p = heading_rad, np.array([325.0, 275.0])
+    pts = [p]
+    for turn in (0.0, turn_deg):
+        a -= np.radians(turn)
+        p = p + 60.0 * np.array([np.cos(a), np.sin(a)])
+        pts.append(p)
+    pts = np.asarray(pts) - np.mean(pts, axis=0) + (325.0, 275.0)
+    dense = np.vstack([np.linspace(u, v, 120, endpoint=False) for u, v in zip(pts, pts[1:])] + [pts[-1:]])
+    m = MotionRestrictionMap(int(650 / res), int(550 / res), res)
+    m.polyline(dense, band_mm)
+    sc = type("Scene", (), {"path_mm": dense, "map": m, "closed": False})
+    p = ControlParams(mass_kg=4.0, friction_mu=0.02, damping_n_s_per_m=20.0, guide_k_n_per_mm=0.8, guide_lead_mm=20.0)
+    return G.powered_run(sc, 15.0, p, mode=mode)
+
+
+@pytest.mark.parametrize("turn_deg, band_mm, heading_rad", [
+    (90.0, 2.0, 0.0),      # the drawn L of the app's tracing test: stopped 2 mm before its corner
+    (120.0, 3.0, 0.0),     # stopped at its corner too
+    (30.0, 2.0, 0.0), (60.0, 2.0, 0.0), (90.0, 3.0, 0.0), (135.0, 3.0, 0.0)])
+def test_guided_takes_the_handle_round_the_corner_of_a_drawn_polyline(turn_deg, band_mm, heading_rad):
+    """Guided with a passive hand round a corner of a drawn polyline: the
+    handle reaches the far end and never leaves the band. The virtual leading
+    point cut the inner corner of a narrow band and stayed there (IEVC's
+    step off the map, its recovery back, for ever); it now slides."""
+    r = _corner_run(turn_deg, band_mm, heading_rad, "guided")
+    assert r["completed"], r
+    assert r["max_breach_mm"] <= 0.25, r
+
+
+@pytest.mark.xfail(strict=True, reason="corners of a narrow band at an angle to the grid: Powered and guided "
+                                       "stop at the corner (docs/algorithms.md, 'Corners'); found by the app's tests")
+@pytest.mark.parametrize("turn_deg, band_mm, heading_rad, mode", [
+    (63.0, 2.0, 1.0, "guided"), (90.0, 2.0, 0.625, "guided"), (90.0, 2.0, 1.0, "powered"),
+    (90.0, 3.0, 0.625, "powered"), (30.0, 4.0, 0.3, "guided")])
+def test_known_short_a_corner_at_an_angle_to_the_grid(turn_deg, band_mm, heading_rad, mode):
+    assert _corner_run(turn_deg, band_mm, heading_rad, mode)["completed"]

@@ -301,6 +301,44 @@ static void march(const gard_ctrl_t *c, const float q[2], float dir[2], float v[
     *flags |= f;
 }
 
+/* The virtual leading point moves as march() says, but never from a
+ * permitted cell onto a prohibited one: it has no drives, so no stopping
+ * guard keeps it on the map, and across the inner corner of a narrow band
+ * IEVC's straight step cuts the corner, its recovery brings it back the
+ * next tick, and it stayed there for ever (a drawn L in a 2 mm band: the
+ * guided handle stopped at the corner). A step that would leave the map
+ * slides: the same step turned by 15, 30 ... 90 degrees either way, the
+ * smaller turn first, shortened to its projection on the step (a wall
+ * takes the normal part), the first that stays on the map; none: it waits.
+ * Off the map (a start beyond reach) the recovery moves it as before. */
+static void vlp_advance(const gard_map_t *m, float vlp[2], const float vv[2], float dt)
+{
+    /* cos and sin of 15 degrees: the turns are built up by rotation */
+    const float c15 = 0.96592583f, s15 = 0.25881905f;
+    const float dx = vv[0] * dt, dy = vv[1] * dt;
+    if (gard_map_permitted_at(m, vlp[0] + dx, vlp[1] + dy) != 0 ||
+        gard_map_permitted_at(m, vlp[0], vlp[1]) == 0) {
+        vlp[0] += dx;
+        vlp[1] += dy;
+        return;
+    }
+    float cs = 1.0f, sn = 0.0f; /* the turn so far */
+    for (int k = 1; k <= 6; k++) {
+        const float c2 = cs * c15 - sn * s15;
+        sn = sn * c15 + cs * s15;
+        cs = c2;
+        for (int side = -1; side <= 1; side += 2) {
+            const float sv = (float)side * sn;
+            const float tx = cs * (cs * dx - sv * dy), ty = cs * (sv * dx + cs * dy);
+            if (gard_map_permitted_at(m, vlp[0] + tx, vlp[1] + ty) != 0) {
+                vlp[0] += tx;
+                vlp[1] += ty;
+                return;
+            }
+        }
+    }
+}
+
 static gard_view_t outer_view(const gard_ctrl_t *c)
 {
     if (c->field != NULL && c->field->valid) {
@@ -429,8 +467,7 @@ gard_status_t gard_ctrl_step(gard_ctrl_t *c, const gard_ctrl_input_t *in,
         } else {
             float vv[2];
             march(c, vlp, vlp_dir, vv, &flags, &c->vlp_search);
-            vlp[0] += vv[0] * dt;
-            vlp[1] += vv[1] * dt;
+            vlp_advance(c->map, vlp, vv, dt);
         }
         spring[0] = p->guide_k_n_per_mm * (vlp[0] - in->pos_mm[0]) -
                     p->guide_c_n_s_per_mm * adm.v_mm_s[0];

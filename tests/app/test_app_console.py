@@ -265,8 +265,10 @@ def test_a_patient_with_a_rom(app_server, console):
     console.wait_for_function("window.gard.status.rom.kept", timeout=20000)
 
 
-def start_game(console, name, level, adapt, options=()):
+def start_game(console, name, level, adapt, options=(), mode=None):
     console.get_by_label("Game", exact=True).select_option(name)
+    if mode is not None:
+        console.get_by_label("Game mode").select_option(mode)
     console.get_by_label("Difficulty (1-10)").fill(str(level))
     console.get_by_label("Adapt difficulty automatically").set_checked(adapt)
     for label, value in options:
@@ -330,6 +332,48 @@ def test_center_out_reaching_inside_the_rom_with_a_scripted_hand(app_server, bro
     assert adapt[0].t_s >= reaches[5].t_s       # after the 6th outcome, not before
     assert all(e.data["movement_time_s"] > 0 and e.data["path_ratio"] > 0.5 for e in reaches[:6] if e.data["success"])
 
+
+
+def test_reaching_in_aan_soft_keeps_the_hand_inside_the_rom(app_server, browser, console):
+    """Reaching in AAN soft: the patient's ROM is the wall. The pointer aims
+    at each target and, once, far outside the ROM: the targets are reached,
+    the handle enters the ROM's spring zone and never crosses it (the
+    device's positions against the ROM circle the test gave)."""
+    trial = start_game(console, "reaching", level=1, adapt=False, mode="aan_soft")
+    wait_until(lambda: app_server.service.latest.mode == "aan_soft", 20, "the game runs in AAN soft")
+    patient = open_page(browser, app_server, "patient", size=(1200, 800))
+    patient.wait_for_function("window.gard.telemetry && window.gard.telemetry.game", timeout=30000)
+    pointer_to(patient, *telemetry(patient)["pos_mm"])
+    patient.mouse.down()
+    worst = 0.0
+    g = telemetry(patient)["game"]
+    t_end = time.monotonic() + 90
+    overshoot_done = False
+    while time.monotonic() < t_end and g["done_targets"] < 3:
+        g = telemetry(patient)["game"]
+        goal = g["goal"]
+        if not overshoot_done and g["phase"] == "reach":
+            # aim 60 mm beyond the target, out of the ROM: the wall holds the hand in
+            far = (ROM_CENTRE[0] + (goal[0] - ROM_CENTRE[0]) * 2.2, ROM_CENTRE[1] + (goal[1] - ROM_CENTRE[1]) * 2.2)
+            pointer_to(patient, *far)
+            t_far = time.monotonic() + 3
+            while time.monotonic() < t_far:
+                worst = max(worst, math.dist(app_server.service.latest.pos_mm, ROM_CENTRE))
+                time.sleep(0.02)
+            overshoot_done = True
+        pointer_to(patient, *goal)
+        worst = max(worst, math.dist(app_server.service.latest.pos_mm, ROM_CENTRE))
+        time.sleep(0.05)
+    patient.mouse.up()
+    patient.close()
+    assert g["done_targets"] >= 3, f"{g['done_targets']} reaches in 90 s; the app said: {app_log(app_server)}"
+    # AAN soft: the ROM's wall is its spring zone (the device's zone width), pushed into, never crossed
+    zone = device(app_server, lambda d: d.get_param("zone_mm"))
+    assert worst <= ROM_R + zone + 0.5, f"the handle was {worst - ROM_R:.1f} mm outside the ROM ({zone:g} mm zone)"
+    assert worst > ROM_R, "the pull out of the ROM never reached its wall"
+    stop_game(app_server, console)
+    with store_of(app_server) as st:
+        assert st.trial(trial).mode == "aan_soft"
 
 def test_a_run_of_misses_makes_the_game_easier_and_is_logged(app_server, console):
     """Level 10 (2 s to reach a target) with nobody's hand on the handle:

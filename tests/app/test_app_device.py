@@ -78,6 +78,101 @@ def test_a_refused_parameter_is_explained_and_changes_nothing(app_server, consol
     assert f"{limit:g} mm/s" in console.locator("#limits-hint").inner_text()
 
 
+
+def live_view_frame(page):
+    """The live view's frame on screen, as a Pillow image, with the telemetry
+    set it drew and its scale (read in one go: the page may draw the next)."""
+    import base64
+    import io
+
+    from PIL import Image
+
+    f = page.evaluate("() => { const v = window.gard.view; return {t: v.drawn[0], s: v.s, ox: v.ox, oy: v.oy, "
+                      "palette: v.palette, png: v.canvas.toDataURL('image/png')}; }")
+    f["image"] = Image.open(io.BytesIO(base64.b64decode(f.pop("png").split(",", 1)[1]))).convert("RGB")
+    return f
+
+
+def drawn_near(frame, xy_px, colour, radius_px=3):
+    """Is ``colour`` (#rrggbb) drawn within radius_px of the canvas pixel xy_px?"""
+    want = tuple(int(colour[i:i + 2], 16) for i in (1, 3, 5))
+    im, (u0, v0) = frame["image"], (int(round(xy_px[0])), int(round(xy_px[1])))
+    for u in range(u0 - radius_px, u0 + radius_px + 1):
+        for v in range(v0 - radius_px, v0 + radius_px + 1):
+            if 0 <= u < im.width and 0 <= v < im.height and sum(abs(a - b) for a, b in zip(im.getpixel((u, v)), want)) < 60:
+                return True
+    return False
+
+
+def pull(app_server, console, towards_mm, seconds):
+    """Hold the pointer at towards_mm (the hand tool: a spring from it to the
+    handle) for ``seconds``; the device's force magnitudes, and a frame of the
+    live view taken while the handle was still on its way."""
+    pointer_to(console, *towards_mm)
+    console.mouse.down()
+    forces, frame = [], None
+    t_end = time.monotonic() + seconds
+    while time.monotonic() < t_end:
+        s = app_server.service.latest
+        forces.append(math.hypot(*s.force_n))
+        if frame is None and 15.0 < math.dist(s.pos_mm, towards_mm) < 30.0:
+            frame = live_view_frame(console)
+        time.sleep(0.02)
+    console.mouse.up()
+    return forces, frame
+
+
+def set_hand(console, k_n_per_mm, cap_n):
+    console.get_by_label("Hand spring (N/mm)").fill(str(k_n_per_mm))
+    console.get_by_label("Hand force cap (N)").fill(str(cap_n))
+    console.get_by_role("button", name="Apply hand").click()
+    console.wait_for_function(f"window.gard.status.hand.max_force_n === {cap_n} && "
+                              f"window.gard.status.hand.k_n_per_mm === {k_n_per_mm}", timeout=20000)
+
+
+def test_the_live_view_draws_the_trail_the_spring_and_the_force_and_the_hand_panel_caps_it(app_server, console, shots):
+    """Transparent mode, the pointer pulling the handle: the frame on screen has
+    the handle's trail behind it, the pointer's spring ahead of it and the force
+    vector the device measured (2 mm per N) along the pull; the hand panel's
+    cap (10 N) bounds the force the device's load cell measures, and the
+    default (30 N) lets more through."""
+    console.get_by_label("Bundled map").select_option("workspace")
+    console.get_by_role("button", name="Load map").click()
+    console.wait_for_function("window.gard.status.map.name === 'workspace'", timeout=20000)
+    console.get_by_text("Hand (emulator)", exact=True).click()        # open its panel
+    set_hand(console, 2, 10)
+    console.get_by_label("Mode", exact=True).select_option("transparent")
+    console.get_by_role("button", name="Run mode").click()
+    wait_until(lambda: app_server.service.latest.mode == "transparent", 20, "transparent runs")
+    console.get_by_label("hand (drag = patient's force)").check()
+    x0, y0 = app_server.service.latest.pos_mm
+    towards = (x0 + (60.0 if x0 < 325 else -60.0), y0)
+    forces, frame = pull(app_server, console, towards, 2.5)
+    assert frame is not None, "the handle was never on its way to the pointer"
+    t, s, pal = frame["t"], frame["s"], frame["palette"]
+
+    def px(x, y):
+        return frame["ox"] + x * s, frame["oy"] - y * s
+    hx, hy = px(*t["pos_mm"])
+    qx, qy = px(*t["hand"]["pointer"])
+    assert drawn_near(frame, (qx, qy), pal["spring"]), "the spring's end at the pointer"
+    fx, fy = t["force_n"]
+    assert math.hypot(fx, fy) > 5, t
+    tip = (hx + 0.75 * fx * 2 * s, hy - 0.75 * fy * 2 * s)          # 3/4 along the force vector
+    assert drawn_near(frame, tip, pal["force"]), f"the force vector {t['force_n']} N at {tip}"
+    behind = px(x0 + 0.5 * (t["pos_mm"][0] - x0), y0)               # half-way along the way the handle came
+    assert math.dist(behind, (hx, hy)) > 12, "the handle has not moved far enough to leave a trail"
+    assert drawn_near(frame, behind, pal["trail"]), "the trail behind the handle"
+    frame["image"].save(shots / "console-live-view.png")
+    # the cap: what the load cell measured stays at the hand's 10 N (its noise aside)
+    assert 8.0 < max(forces) < 11.5, f"max force {max(forces):.1f} N with a 10 N cap"
+    set_hand(console, 0.4, 30)
+    x1, y1 = app_server.service.latest.pos_mm
+    forces, _ = pull(app_server, console, (x1 - (towards[0] - x0), y1), 1.5)
+    assert max(forces) > 13.0, f"max force {max(forces):.1f} N with the 30 N cap at 60 mm"
+    console.get_by_role("button", name="Halt").click()
+    wait_until(lambda: firmware(app_server).state == "ready", 30, "halted")
+
 def start_game(console, name, level=1, options=()):
     """Start a game from the console; ``options`` (label, value) pairs of the game's own options."""
     console.get_by_label("Game", exact=True).select_option(name)

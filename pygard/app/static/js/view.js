@@ -27,6 +27,7 @@ export class WorldView {
     this.oy = (h - (y1 - y0) * s) / 2 + y1 * s;
   }
   px(x, y) { return [this.ox + x * this.s, this.oy - y * this.s]; }
+  get palette() { return THEMES[this.theme]; }
   // canvas client coordinates -> mm
   mm(clientX, clientY) {
     const r = this.canvas.getBoundingClientRect();
