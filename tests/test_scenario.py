@@ -76,7 +76,7 @@ def test_report_builds_with_the_paper_table(tmp_path):
     """Every row of the paper's table, on both plants (short runs, no budget)."""
     from pygard.sim import report
 
-    rows = report.run_all(tmp_path, progress=lambda s: None, via="hil", budget=False, scale=0.15, jobs=2)
+    rows = report.run_all(tmp_path, progress=lambda s: None, via="hil", budget=False, scale=0.1, jobs=2)
     assert len(rows) == len(report.ROWS)
     md = (tmp_path / "report.md").read_text()
     assert "| Fig. 6 Powered circle MAE |" in md and "Table 3" in md

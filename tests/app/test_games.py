@@ -206,6 +206,39 @@ def test_tracing_along_the_path_completes_it(workspace, mode):
     assert not any(r.done for r in play(g2, [traj.path_mm[0]] * 200))
 
 
+
+@pytest.mark.parametrize("level", [1, 6, pytest.param(10, marks=pytest.mark.xfail(strict=True, reason=(
+    "level 10's guide spring (0.2 N/mm, 20 mm lead) pulls across the L's corner in its 2 mm band: its part along "
+    "the wall is less than the virtual friction, the handle stops at the corner and the point waits "
+    "(docs/algorithms.md, 'Corners')")))])
+def test_guided_tracing_ends_with_nobodys_hand_on_the_handle(workspace, level):
+    """The game's own guided set-up on the core in closed loop (the plant
+    model, no hand): the leading point takes the handle along a drawn L and
+    the game counts it done at every level. A level-6 trace stopped 2.5 mm
+    short of the end: the handle trails the point by the guide spring's
+    stretch against the game's virtual friction and damping, and the point
+    turns back at an open path's end; the end now allows for that lag."""
+    from pygard.core import ControlParams, Controller, Plant
+
+    pts = np.array([(280.0, 260.0), (380.0, 260.0), (380.0, 330.0)])
+    dense = np.vstack([np.linspace(a, b, 50, endpoint=False) for a, b in zip(pts, pts[1:])] + [pts[-1:]])
+    traj = library.trajectory(GRID, dense, 6.0)
+    g = Tracing(Context(GRID, workspace, path=traj), level=level, mode="guided")
+    s = g.setup()
+    p = dict(s.params)
+    direction = (p.pop("path_dir_x"), p.pop("path_dir_y"))
+    c = Controller(s.map.mrm, ControlParams(path_dir=direction, **p))
+    c.set_mode("guided", s.start_mm)
+    pos, vel, res = s.start_mm, (0.0, 0.0), None
+    for k in range(6000):                          # 60 s of device time, a telemetry set per 10 ms
+        tr = c.run(10, 0.001, pos, Plant(), start_vel_mm_s=vel)
+        pos, vel = tuple(map(float, tr.pos_mm[-1])), tuple(map(float, tr.vel_mm_s[-1]))
+        res = g.step(sample(k, k * DT, 0.0, pos, state="running", mode="guided"))
+        if res.done:
+            break
+    assert res.done and res.state["laps"] == 1 and res.state["done_fraction"] >= 0.97, res.state
+    assert math.dist(pos, pts[-1]) <= g.end_mm + 1.0
+
 def test_staircase_moves_one_level_on_the_success_rate():
     s = Staircase(window=4, up=0.75, down=0.25)
     assert [s.feed(True, 3) for _ in range(3)] == [None] * 3

@@ -21,6 +21,8 @@ from ..placement import Placement
 from ..telemetry import Sample
 
 BEHIND_MM, AHEAD_MM = 10.0, 30.0
+END_MM = 2.0  # this near the end of the path is its end
+G_M_S2 = 9.80665  # GARD_G_M_S2 (gard_admittance.h; a float #define the binding cannot import)
 
 
 class Tracing(Game):
@@ -72,9 +74,18 @@ class Tracing(Game):
                   "damping_n_s_per_m": 20.0}
         if self.mode == "aan_soft":
             params.update(k_n_per_mm=lerp_level(self.level, 2.0, 0.3), c_n_s_per_mm=0.02)
+        # the end of the path counts from END_MM before it; guided, from the
+        # guide's lag too: the handle trails the leading point by the spring's
+        # stretch that pulls it against the virtual friction and damping at
+        # the path speed, and the point turns back at an open path's end
+        # (a level-6 guided trace stopped 2.5 mm short of a 2 mm tolerance)
+        self.end_mm = END_MM
         if self.mode == "guided":
             params.update(path_speed_mm_s=lerp_level(self.level, 15.0, 50.0),
                           guide_k_n_per_mm=lerp_level(self.level, 0.8, 0.2), guide_lead_mm=20.0)
+            resist_n = (params["friction_mu"] * params["mass_kg"] * G_M_S2  # the admittance's friction, mu m g
+                        + params["damping_n_s_per_m"] * params["path_speed_mm_s"] / 1000.0)
+            self.end_mm += resist_n / params["guide_k_n_per_mm"]
         return Setup(self.mode, params, lm, (float(self.pts[0][0]), float(self.pts[0][1])),
                      view={"path": self.pts[:: max(1, len(self.pts) // 400)].round(2).tolist(), "band_mm": band,
                            "closed": self.closed},
@@ -113,7 +124,7 @@ class Tracing(Game):
         self.err_n += 1
         self.max_err = max(self.max_err, err)
         done = False
-        if self.progress >= self.length - 2.0:
+        if self.progress >= self.length - self.end_mm:
             self.laps += 1
             events.append({"kind": "lap", "lap": self.laps, "t_s": t})
             self.progress = 0.0
