@@ -21,6 +21,7 @@ from .errors import GardInvalidArgument, check, error_for
 from .names import FLAGS, MODE_NAMES, MODES, flag_names  # noqa: F401  (the C code's names)
 
 TILE = int(lib.GARD_TILE)  # cells a tile side (gard_grid.h)
+G_M_S2 = float(lib.GARD_G_M_S2)  # the admittance's g: its friction is mu m g (gard_admittance.h)
 
 
 # The largest map, in cells (width x height), that pygard makes, loads or

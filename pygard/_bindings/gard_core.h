@@ -13,6 +13,7 @@ const char *gard_mode_name(uint32_t mode);
 const char *gard_flag_name(uint32_t bit);
 
 #define GARD_TILE ...
+static const float GARD_G_M_S2;  /* a float #define: cffi reads it as a constant */
 #define GARD_GRID_MAX_SIDE ...
 
 typedef struct {

@@ -32,6 +32,15 @@ def pointer_to(page, x_mm, y_mm):
     page.mouse.move(cx, cy)
 
 
+def stroke(page, points):
+    """A freehand stroke on the live view: pointer down, through every point, up."""
+    pointer_to(page, *points[0])
+    page.mouse.down()
+    for p in points[1:]:
+        pointer_to(page, *p)
+    page.mouse.up()
+
+
 def telemetry(page):
     return page.evaluate("window.gard.telemetry")
 

@@ -27,7 +27,7 @@ from pygard import maps
 from pygard.device import encode_map
 from pygard.store import Store
 
-from .pages import app_log, firmware, open_page, pointer_to, telemetry, wait_until
+from .pages import app_log, firmware, open_page, pointer_to, stroke, telemetry, wait_until
 
 ROM_CENTRE, ROM_R = (250.0, 240.0), 90.0     # the patient's ROM: a circle, kept in the store below
 DISC = ((325.0, 275.0), 60.0)                  # the equation's area
@@ -189,15 +189,6 @@ def test_a_file_that_is_not_a_png_is_explained_and_the_device_keeps_its_map(app_
     assert msg.startswith("PNG"), msg
     assert device(app_server, lambda d: d.map_info()) == info0
     assert console.get_by_role("status", name="Current map").inner_text() == "png"
-
-
-def stroke(page, points):
-    """A freehand stroke on the live view: pointer down, through every point, up."""
-    pointer_to(page, *points[0])
-    page.mouse.down()
-    for p in points[1:]:
-        pointer_to(page, *p)
-    page.mouse.up()
 
 
 def test_freehand_paint_and_erase_reach_the_device(app_server, console, shots):

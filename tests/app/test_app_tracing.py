@@ -14,7 +14,7 @@ import pytest
 from pygard import metrics
 from pygard.app.games.maze import ZONE_MM
 
-from .pages import app_log, firmware, open_page, pointer_to, telemetry, wait_until
+from .pages import app_log, firmware, open_page, pointer_to, stroke, telemetry, wait_until
 
 # an L across the inside of the bundled circle (r = 100 mm about (325, 275)), which it blocks
 STROKE = [(280.0, 260.0), (380.0, 260.0), (380.0, 330.0)]
@@ -28,6 +28,27 @@ def along(points, step_mm):
         n = max(1, int(math.ceil(math.dist(a, b) / step_mm)))
         out += [(a[0] + (b[0] - a[0]) * k / n, a[1] + (b[1] - a[1]) * k / n) for k in range(1, n + 1)]
     return out
+
+
+def trace_with_the_pointer(app_server, con):
+    """Press at the handle and take the pointer along the stroke, 10 mm at a
+    time, each point held until the handle is near it (or the game ended);
+    the pointer stays pressed. The game's worst distance from the path."""
+    pointer_to(con, *telemetry(con)["pos_mm"])
+    con.mouse.down()
+    worst = 0.0
+    for p in along(STROKE, 10.0)[1:]:
+        pointer_to(con, *p)
+        t_end = time.monotonic() + 20
+        while time.monotonic() < t_end:
+            t = telemetry(con)
+            worst = max(worst, t["game"]["error_mm"] if t["game"] else 0.0)
+            if math.dist(t["pos_mm"], p) < 5.0 or app_server.service.run.result is not None:
+                break
+            time.sleep(0.03)
+        else:
+            raise AssertionError(f"the handle did not reach {p} (at {t['pos_mm']}); {app_log(app_server)}")
+    return worst
 
 
 def test_a_drawn_trajectory_is_a_band_on_the_device_and_tracing_follows_it(app_server, browser, shots):
@@ -47,11 +68,7 @@ def test_a_drawn_trajectory_is_a_band_on_the_device_and_tracing_follows_it(app_s
     con.get_by_label("draw trajectory").check()
     con.get_by_label("Stroke width (mm)").fill(str(WIDTH_MM))
     pts = along(STROKE, 2.0)
-    pointer_to(con, *pts[0])
-    con.mouse.down()
-    for p in pts[1:]:
-        pointer_to(con, *p)
-    con.mouse.up()
+    stroke(con, pts)
     # (a long stroke is several device edits, of at most 64 points each: all of them)
     wait_until(lambda: all(fw.controller.map.permitted_at(*p) for p in pts), 30,
                lambda: f"the stroke reached the firmware's map; the app said: {app_log(app_server)}")
@@ -80,20 +97,7 @@ def test_a_drawn_trajectory_is_a_band_on_the_device_and_tracing_follows_it(app_s
     length = sum(math.dist(a, b) for a, b in zip(STROKE, STROKE[1:]))
     assert abs(g["length_mm"] - length) < 3.0, g           # the game traces the drawn L
     assert math.dist(telemetry(con)["pos_mm"], STROKE[0]) < 3.0   # it started at the stroke's start
-    pointer_to(con, *telemetry(con)["pos_mm"])
-    con.mouse.down()
-    worst = 0.0
-    for p in along(STROKE, 10.0)[1:]:
-        pointer_to(con, *p)
-        t_end = time.monotonic() + 20
-        while time.monotonic() < t_end:
-            t = telemetry(con)
-            worst = max(worst, t["game"]["error_mm"] if t["game"] else 0.0)
-            if math.dist(t["pos_mm"], p) < 5.0 or app_server.service.run.result is not None:
-                break
-            time.sleep(0.03)
-        else:
-            raise AssertionError(f"the handle did not reach {p} (at {t['pos_mm']}); {app_log(app_server)}")
+    worst = trace_with_the_pointer(app_server, con)
     con.wait_for_function("window.gard.status.game && window.gard.status.game.result !== null", timeout=30000)
     con.screenshot(path=str(shots / "console-tracing.png"))
     con.mouse.up()
@@ -129,19 +133,7 @@ def test_tracing_the_drawn_trajectory_in_aan_soft_and_guided(app_server, browser
     worst = 0.0
     if mode == "aan_soft":
         con.get_by_label("hand (drag = patient's force)").check()
-        pointer_to(con, *telemetry(con)["pos_mm"])
-        con.mouse.down()
-        for p in along(STROKE, 10.0)[1:]:
-            pointer_to(con, *p)
-            t_end = time.monotonic() + 20
-            while time.monotonic() < t_end:
-                t = telemetry(con)
-                worst = max(worst, t["game"]["error_mm"] if t["game"] else 0.0)
-                if math.dist(t["pos_mm"], p) < 5.0 or app_server.service.run.result is not None:
-                    break
-                time.sleep(0.03)
-            else:
-                raise AssertionError(f"the handle did not reach {p} (at {t['pos_mm']}); {app_log(app_server)}")
+        worst = trace_with_the_pointer(app_server, con)
     else:   # guided, hands off: only watch
         t_end = time.monotonic() + 60
         while time.monotonic() < t_end and app_server.service.run.result is None:
@@ -171,11 +163,7 @@ def test_a_drawn_maze_is_completed_and_its_walls_hold(app_server, browser, shots
     con.get_by_label("draw trajectory").check()
     con.get_by_label("Stroke width (mm)").fill("12")
     pts = along(STROKE, 2.0)
-    pointer_to(con, *pts[0])
-    con.mouse.down()
-    for p in pts[1:]:
-        pointer_to(con, *p)
-    con.mouse.up()
+    stroke(con, pts)
     con.get_by_role("button", name="New map from last stroke").click()
     wait_until(lambda: fw.controller.map.permitted_at(*STROKE[0]) and not fw.controller.map.permitted_at(330.0, 300.0),
                30, lambda: f"the stroke is the device's map; the app said: {app_log(app_server)}")

@@ -14,6 +14,7 @@ import math
 
 import numpy as np
 
+from ...core import G_M_S2
 from ...errors import GardInvalidArgument
 from ..game import Game, Setup, Step, lerp_level, outcome
 from ..library import trajectory
@@ -22,7 +23,6 @@ from ..telemetry import Sample
 
 BEHIND_MM, AHEAD_MM = 10.0, 30.0
 END_MM = 2.0  # this near the end of the path is its end
-G_M_S2 = 9.80665  # GARD_G_M_S2 (gard_admittance.h; a float #define the binding cannot import)
 
 
 class Tracing(Game):
